@@ -1,0 +1,35 @@
+# Two entry points for a fresh machine:
+#   make pipeline   -> creates .venv and runs `compass pipeline` (default preset)
+#   make test       -> creates .venv and runs lint, type check and the test suite
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+PRESET ?= standard
+
+.PHONY: pipeline test lint typecheck bench clean
+
+$(BIN)/compass: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(BIN)/compass
+
+pipeline: $(BIN)/compass
+	$(BIN)/compass pipeline --preset $(PRESET)
+
+lint: $(BIN)/compass
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+
+typecheck: $(BIN)/compass
+	$(BIN)/mypy
+
+test: lint typecheck
+	$(BIN)/pytest
+
+bench: $(BIN)/compass
+	$(BIN)/python benchmarks/sim_throughput.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info src/*.egg-info

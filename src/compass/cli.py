@@ -1,0 +1,3 @@
+def main() -> int:
+    """CLI entry point."""
+    return 0

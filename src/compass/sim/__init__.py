@@ -1,0 +1,1 @@
+"""Batched navigation simulator: scenes, ray-cast camera, embodiments, vector env."""

@@ -1,0 +1,394 @@
+"""NavVecEnv: N point-to-point navigation envs stepped together at 10 Hz.
+
+Every env runs one embodiment in one of a pool of scene instances that share one ray-cast
+world. ``step`` takes (N, 3) commands (vx m/s, vy m/s, wz rad/s), applies them through the
+embodiment's locomotion model, checks collision and falls, computes rewards, resets
+finished envs automatically and renders every camera in one ray-engine call.
+
+Observations (a dict of torch tensors, N first):
+
+=================  ==================  =====================================================
+key                shape / dtype       meaning
+=================  ==================  =====================================================
+``rgb``            (N, H, W, 3) uint8  camera image
+``speed``          (N, 3) float32      measured body velocity (vx, vy, wz)
+``route``          (N, 10, 4) float32  straight route to the goal in 1 m segments, robot
+                                       frame, (start xy, end xy), zero-padded
+``route_mask``     (N, 10) bool        which route segments are real
+``goal_heading``   (N, 2) float32      (cos, sin) of goal yaw minus robot yaw
+``prev_action``    (N, 3) float32      last (clipped) command
+``depth``          (N, H, W) float32   privileged: z-depth in metres, 0.1-20
+``semantics``      (N, H, W) uint8     privileged: ``SemanticClass`` labels
+``pose``           (N, 3) float32      privileged: (x, y, yaw) in the scene frame
+``goal``           (N, 3) float32      privileged: goal (x, y, yaw) in the scene frame
+=================  ==================  =====================================================
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from compass.config import ConfigError
+from compass.sim.camera import Appearance, CameraCfg, Shader, world_rays
+from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.sim.locomotion import LocomotionModel, integrate_pose
+from compass.sim.occupancy import (
+    DEFAULT_RESOLUTION,
+    OccupancyMap,
+    connected_components,
+    occupancy_for,
+    traversable,
+)
+from compass.sim.raycast import make_ray_engine, build_world
+from compass.sim.rewards import REWARD_TERMS, StepState
+from compass.sim.scenes import Scene, make_scene
+
+POLICY_KEYS = ("rgb", "speed", "route", "route_mask", "goal_heading", "prev_action")
+"""Observations a real robot has; policies may read only these."""
+PRIVILEGED_KEYS = ("depth", "semantics", "pose", "goal")
+"""Observations only a simulator has (critics, teachers, tests)."""
+
+
+def _default_rewards() -> dict[str, float]:
+    return {"progress": 10.0, "goal_reached": 200.0, "collision": -100.0, "fall": -100.0}
+
+
+@dataclass(frozen=True)
+class SimCfg:
+    """Configuration of ``NavVecEnv``."""
+
+    num_envs: int = 16
+    embodiment: str = "carter"
+    """Built-in embodiment name or path to a robot YAML."""
+    scene: str = "training_mix"
+    """Scene family name, or a path to a scene YAML/JSON or ROS ``map.yaml``."""
+    pool_size: int = 8
+    """Scene instances in the world; each episode draws one."""
+    camera: CameraCfg = field(default_factory=CameraCfg)
+    dt: float = 0.1
+    episode_length: int = 256
+    substeps: int = 2
+    """Collision checks per control step (avoids tunnelling through thin posts)."""
+    goal_min_distance: float = 2.0
+    goal_max_distance: float = 5.0
+    clearance: float = 0.5
+    """Minimum distance from start and goal to any obstacle, metres."""
+    success_radius: float = 0.5
+    success_speed: float = 0.1
+    success_yaw_rate: float = 0.1
+    heading_tolerance: float | None = None
+    """If set, success also needs |goal yaw - yaw| below this (radians)."""
+    reward_weights: dict[str, float] = field(default_factory=_default_rewards)
+    route_segments: int = 10
+    segment_length: float = 1.0
+    occupancy_resolution: float = DEFAULT_RESOLUTION
+    ray_backend: str = "embree"
+    ray_threads: int | None = None
+    render: bool = True
+    """Set False to skip the camera (e.g. a teacher that needs no images)."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.num_envs < 1 or self.pool_size < 1 or self.episode_length < 1:
+            raise ValueError("num_envs, pool_size and episode_length must be >= 1")
+        if not 0 < self.goal_min_distance <= self.goal_max_distance:
+            raise ValueError("need 0 < goal_min_distance <= goal_max_distance")
+        unknown = sorted(set(self.reward_weights) - set(REWARD_TERMS))
+        if unknown:
+            raise ValueError(f"unknown reward term '{unknown[0]}' (known: {', '.join(REWARD_TERMS)})")
+
+
+@dataclass
+class SceneInstance:
+    """A scene with its embodiment-specific maps, precomputed for sampling and collision."""
+
+    scene: Scene
+    omap: OccupancyMap
+    components: np.ndarray
+    valid_cells: np.ndarray
+    """(K,) flat indices of cells where a start or goal may be placed."""
+
+
+def prepare_instance(scene: Scene, embodiment: Embodiment, cfg: SimCfg) -> SceneInstance:
+    """Occupancy, connectivity and valid start/goal cells of ``scene`` for ``embodiment``."""
+    omap = occupancy_for(scene, embodiment, cfg.occupancy_resolution)
+    components = connected_components(traversable(omap, embodiment))
+    need = max(cfg.clearance, embodiment.footprint.circumscribed_radius + 0.05)
+    valid = (omap.sdf >= need) & (components > 0)
+    return SceneInstance(scene, omap, components, np.flatnonzero(valid))
+
+
+class NavVecEnv:
+    """Batched point-to-point navigation (see the module docstring for observations)."""
+
+    def __init__(self, cfg: SimCfg, embodiment: Embodiment | None = None):
+        self.cfg = cfg
+        self.embodiment = embodiment or get_embodiment(cfg.embodiment)
+        self.num_envs = cfg.num_envs
+        self.rng = np.random.default_rng(cfg.seed)
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+        self.loco = LocomotionModel(self.embodiment, self.num_envs, cfg.dt, self.generator)
+        n = self.num_envs
+        self.pose = torch.zeros(n, 3)
+        self.goal = torch.zeros(n, 3)
+        self.instance = torch.zeros(n, dtype=torch.long)
+        self.prev_action = torch.zeros(n, 3)
+        self.step_count = torch.zeros(n, dtype=torch.long)
+        self.distance = torch.zeros(n)
+        self.episode_return = torch.zeros(n)
+        self.term_sums = {k: torch.zeros(n) for k in cfg.reward_weights}
+        self.timing = {"ray_s": 0.0, "step_s": 0.0, "render_s": 0.0}
+        self._cam_rays = cfg.camera.camera_rays()
+        self._last_obs: dict[str, torch.Tensor] | None = None
+        self.engine = None
+        self.build_pool(cfg.seed)
+
+    # ------------------------------------------------------------------ scene pool
+    def build_pool(self, seed: int) -> None:
+        """(Re)generate the scene instances and the ray-cast world (the expensive part)."""
+        rng = np.random.default_rng([seed, 7919])
+        scenes = [make_scene(self.cfg.scene, rng) for _ in range(self.cfg.pool_size)]
+        self.instances = [prepare_instance(s, self.embodiment, self.cfg) for s in scenes]
+        for i, inst in enumerate(self.instances):
+            if inst.valid_cells.size == 0:
+                raise ConfigError(f"scene instance {i} of '{self.cfg.scene}' has no free space for {self.embodiment.name}")
+        if self.engine is not None and hasattr(self.engine, "close"):
+            self.engine.close()
+        self.world = build_world(scenes)
+        self.engine = make_ray_engine(self.world, self.cfg.ray_backend, self.cfg.ray_threads) if self.cfg.render else None
+        self.shader = Shader(self.world, self.cfg.camera)
+        self.appearance = Appearance.sample(self.rng, self.num_envs)
+        h = max(i.omap.shape[0] for i in self.instances)
+        w = max(i.omap.shape[1] for i in self.instances)
+        occ = torch.ones(len(self.instances), h, w, dtype=torch.bool)
+        for k, inst in enumerate(self.instances):
+            occ[k, : inst.omap.shape[0], : inst.omap.shape[1]] = torch.from_numpy(inst.omap.occupied)
+        self._occ = occ
+        self._occ_origin = torch.tensor([i.omap.origin for i in self.instances], dtype=torch.float32)
+        self._occ_shape = torch.tensor([i.omap.shape for i in self.instances])
+        self._footprint = torch.from_numpy(self.embodiment.footprint.sample_points(self.cfg.occupancy_resolution))
+
+    # ------------------------------------------------------------------ task sampling
+    def _sample_task(self, inst_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """A collision-free start pose and a reachable goal pose 2-5 m away (scene frame)."""
+        inst = self.instances[inst_id]
+        omap, cfg = inst.omap, self.cfg
+        h, w = omap.shape
+        for _ in range(50):
+            cell = int(inst.valid_cells[self.rng.integers(inst.valid_cells.size)])
+            r, c = divmod(cell, w)
+            start = omap.cell_to_world(r, c)
+            comp = inst.components[r, c]
+            d = self.rng.uniform(cfg.goal_min_distance, cfg.goal_max_distance, 64)
+            a = self.rng.uniform(-np.pi, np.pi, 64)
+            cand = start + np.stack([d * np.cos(a), d * np.sin(a)], axis=1)
+            gr, gc = omap.world_to_cell(cand)
+            inside = (gr >= 0) & (gr < h) & (gc >= 0) & (gc < w)
+            ok = np.zeros(64, dtype=bool)
+            flat = gr[inside] * w + gc[inside]
+            ok[inside] = np.isin(flat, inst.valid_cells) & (inst.components.ravel()[flat] == comp)
+            if ok.any():
+                k = int(np.argmax(ok))
+                goal = omap.cell_to_world(gr[k], gc[k])
+                yaws = self.rng.uniform(-np.pi, np.pi, 2)
+                return np.array([*start, yaws[0]]), np.array([*goal, yaws[1]])
+        raise RuntimeError(f"could not sample a reachable task in instance {inst_id} of '{cfg.scene}'")
+
+    def _reset_envs(self, env_ids: torch.Tensor) -> None:
+        if env_ids.numel() == 0:
+            return
+        ids = env_ids.tolist()
+        for i in ids:
+            inst = int(self.rng.integers(len(self.instances)))
+            start, goal = self._sample_task(inst)
+            self.instance[i] = inst
+            self.pose[i] = torch.from_numpy(start).float()
+            self.goal[i] = torch.from_numpy(goal).float()
+        self.loco.reset(env_ids)
+        self.prev_action[env_ids] = 0.0
+        self.step_count[env_ids] = 0
+        self.episode_return[env_ids] = 0.0
+        for v in self.term_sums.values():
+            v[env_ids] = 0.0
+        self.distance[env_ids] = torch.linalg.norm(self.goal[env_ids, :2] - self.pose[env_ids, :2], dim=1)
+        self.appearance.assign(np.asarray(ids), Appearance.sample(self.rng, len(ids)))
+
+    def reset(self, seed: int | None = None) -> tuple[dict[str, torch.Tensor], dict]:
+        """Reset every env; with a seed, the whole env (scenes included) is reseeded."""
+        if seed is not None and seed != self.cfg.seed:
+            self.rng = np.random.default_rng(seed)
+            self.generator.manual_seed(seed)
+            self.build_pool(seed)
+        elif seed is not None:
+            self.rng = np.random.default_rng(seed)
+            self.generator.manual_seed(seed)
+            self.appearance = Appearance.sample(self.rng, self.num_envs)
+        self._reset_envs(torch.arange(self.num_envs))
+        obs = self._observe()
+        return obs, {}
+
+    # ------------------------------------------------------------------ physics
+    def collides(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
+        """(N,) whether footprints at ``pose`` (N, 3) overlap obstacles of their instance."""
+        pts = self._footprint
+        c, s = torch.cos(pose[:, 2:3]), torch.sin(pose[:, 2:3])
+        wx = pose[:, 0:1] + c * pts[:, 0] - s * pts[:, 1]
+        wy = pose[:, 1:2] + s * pts[:, 0] + c * pts[:, 1]
+        origin = self._occ_origin[instance]
+        res = self.cfg.occupancy_resolution
+        col = torch.floor((wx - origin[:, 0:1]) / res).long()
+        row = torch.floor((wy - origin[:, 1:2]) / res).long()
+        shape = self._occ_shape[instance]
+        inside = (row >= 0) & (row < shape[:, 0:1]) & (col >= 0) & (col < shape[:, 1:2])
+        inst = instance[:, None].expand_as(row)
+        hit = self._occ[inst, row.clamp(0, self._occ.shape[1] - 1), col.clamp(0, self._occ.shape[2] - 1)]
+        return (hit | ~inside).any(dim=1)
+
+    def _validate_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
+        a = torch.as_tensor(actions, dtype=torch.float32)
+        if a.shape != (self.num_envs, 3):
+            raise ValueError(f"actions: expected shape ({self.num_envs}, 3) for (vx, vy, wz), got {tuple(a.shape)}")
+        if not torch.isfinite(a).all():
+            bad = torch.nonzero(~torch.isfinite(a))[0].tolist()
+            raise ValueError(f"actions: non-finite value at env {bad[0]}, component {'vx vy wz'.split()[bad[1]]}")
+        return a
+
+    def step(
+        self, actions: torch.Tensor | np.ndarray
+    ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor, torch.Tensor, dict]:
+        """Apply commands (N, 3); returns obs, rewards, terminated, truncated, infos."""
+        t0 = time.perf_counter()
+        actions = self._validate_actions(actions)
+        cfg = self.cfg
+        velocity, fell = self.loco.step(actions)
+        collided = torch.zeros(self.num_envs, dtype=torch.bool)
+        pose = self.pose
+        sub_dt = cfg.dt / cfg.substeps
+        for _ in range(cfg.substeps):
+            new_pose = integrate_pose(pose, velocity, sub_dt)
+            hit = self.collides(new_pose, self.instance)
+            pose = torch.where((collided | hit)[:, None], pose, new_pose)
+            collided |= hit
+        self.pose = pose
+        self.prev_action = self.loco.clip(actions)
+        self.step_count += 1
+        prev_distance = self.distance
+        self.distance = torch.linalg.norm(self.goal[:, :2] - self.pose[:, :2], dim=1)
+        reached = (
+            (self.distance < cfg.success_radius)
+            & (torch.linalg.norm(velocity[:, :2], dim=1) < cfg.success_speed)
+            & (velocity[:, 2].abs() < cfg.success_yaw_rate)
+            & ~collided
+            & ~fell
+        )
+        if cfg.heading_tolerance is not None:
+            err = torch.atan2(torch.sin(self.goal[:, 2] - self.pose[:, 2]), torch.cos(self.goal[:, 2] - self.pose[:, 2]))
+            reached &= err.abs() < cfg.heading_tolerance
+        state = StepState(prev_distance, self.distance, reached, collided, fell & ~collided)
+        rewards = torch.zeros(self.num_envs)
+        terms = {}
+        for name, weight in cfg.reward_weights.items():
+            value = weight * REWARD_TERMS[name](state)
+            terms[name] = value
+            self.term_sums[name] += value
+            rewards += value
+        self.episode_return += rewards
+        terminated = reached | collided | fell
+        truncated = (self.step_count >= cfg.episode_length) & ~terminated
+        done = terminated | truncated
+        infos: dict = {
+            "reward_terms": terms,
+            "success": reached,
+            "collision": collided,
+            "fall": fell & ~collided,
+            "time_outs": truncated,
+        }
+        done_ids = torch.nonzero(done).flatten()
+        if done_ids.numel():
+            infos["episode"] = {
+                "env_ids": done_ids,
+                "return": self.episode_return[done_ids].clone(),
+                "length": self.step_count[done_ids].clone(),
+                "travel_time": self.step_count[done_ids].float() * cfg.dt,
+                **{f"reward/{k}": v[done_ids].clone() for k, v in self.term_sums.items()},
+            }
+            infos["final_pose"] = self.pose[done_ids].clone()
+        self._reset_envs(done_ids)
+        self.timing["step_s"] += time.perf_counter() - t0
+        obs = self._observe()
+        return obs, rewards, terminated, truncated, infos
+
+    # ------------------------------------------------------------------ observations
+    def _route(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Straight-line route in the robot frame: (N, S, 4) segments and (N, S) mask."""
+        delta = self.goal[:, :2] - self.pose[:, :2]
+        c, s = torch.cos(self.pose[:, 2]), torch.sin(self.pose[:, 2])
+        local = torch.stack([c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]], 1)
+        length = torch.linalg.norm(local, dim=1, keepdim=True)
+        direction = local / length.clamp_min(1e-6)
+        seg = self.cfg.segment_length
+        k = torch.arange(self.cfg.route_segments, dtype=torch.float32)[None]
+        a = torch.minimum(k * seg, length)
+        b = torch.minimum((k + 1) * seg, length)
+        mask = (k * seg) < length
+        route = torch.cat([direction[:, None] * a[..., None], direction[:, None] * b[..., None]], dim=2)
+        return route * mask[..., None], mask
+
+    def camera_poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World camera positions (N, 3), yaws (N,) and pitches (N,) including gait motion."""
+        mount = self.embodiment.camera
+        off = self.loco.camera_offset()
+        yaw = self.pose[:, 2]
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        x = self.pose[:, 0] + c * mount.forward - s * off[:, 1]
+        y = self.pose[:, 1] + s * mount.forward + c * off[:, 1]
+        world_xy = torch.stack([x, y], 1) + torch.from_numpy(self.world.offsets)[self.instance]
+        pos = torch.cat([world_xy, (mount.height + off[:, 0])[:, None]], 1)
+        pitch = np.full(self.num_envs, math.radians(mount.pitch_deg), dtype=np.float32)
+        return pos.numpy(), (yaw + off[:, 2]).numpy(), pitch
+
+    def _render(self) -> dict[str, torch.Tensor]:
+        cam = self.cfg.camera
+        n, hh, ww = self.num_envs, cam.height, cam.width
+        if self.engine is None:
+            return {}
+        t0 = time.perf_counter()
+        pos, yaw, pitch = self.camera_poses()
+        origins, dirs = world_rays(self._cam_rays, pos, yaw, pitch)
+        t1 = time.perf_counter()
+        hits = self.engine.cast(origins, dirs, 20.0)
+        t2 = time.perf_counter()
+        rgb, depth, label = self.shader.shade(hits, origins, dirs, self.appearance, hh * ww)
+        self.timing["ray_s"] += t2 - t1
+        self.timing["render_s"] += time.perf_counter() - t0
+        return {
+            "rgb": torch.from_numpy(rgb.reshape(n, hh, ww, 3)),
+            "depth": torch.from_numpy(depth.reshape(n, hh, ww)),
+            "semantics": torch.from_numpy(label.reshape(n, hh, ww)),
+        }
+
+    def _observe(self) -> dict[str, torch.Tensor]:
+        route, mask = self._route()
+        rel = self.goal[:, 2] - self.pose[:, 2]
+        obs = {
+            "speed": self.loco.velocity.clone(),
+            "route": route,
+            "route_mask": mask,
+            "goal_heading": torch.stack([torch.cos(rel), torch.sin(rel)], 1),
+            "prev_action": self.prev_action.clone(),
+            "pose": self.pose.clone(),
+            "goal": self.goal.clone(),
+            **self._render(),
+        }
+        self._last_obs = obs
+        return obs
+
+    def close(self) -> None:
+        """Release the ray engine's threads."""
+        if self.engine is not None and hasattr(self.engine, "close"):
+            self.engine.close()
