@@ -18,7 +18,11 @@ _NEAR = 0.1
 
 @njit(parallel=True, fastmath=True, cache=True)
 def world_rays_kernel(
-    cam_rays: np.ndarray, position: np.ndarray, rot: np.ndarray, origins: np.ndarray, dirs: np.ndarray
+    cam_rays: np.ndarray,
+    position: np.ndarray,
+    rot: np.ndarray,
+    origins: np.ndarray,
+    dirs: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """Fill origins/dirs (N*P, 3) from camera rays (P, 3), positions (N, 3), rotations (N, 3, 3)."""
     n = position.shape[0]
@@ -28,7 +32,11 @@ def world_rays_kernel(
         j = k - e * p
         for a in range(3):
             origins[k, a] = position[e, a]
-            dirs[k, a] = rot[e, a, 0] * cam_rays[j, 0] + rot[e, a, 1] * cam_rays[j, 1] + rot[e, a, 2] * cam_rays[j, 2]
+            dirs[k, a] = (
+                rot[e, a, 0] * cam_rays[j, 0]
+                + rot[e, a, 1] * cam_rays[j, 1]
+                + rot[e, a, 2] * cam_rays[j, 2]
+            )
 
 
 @njit(parallel=True, fastmath=True, cache=True)

@@ -124,7 +124,11 @@ def world_rays(
     origins = np.empty((r, 3), dtype=np.float32)
     dirs = np.empty((r, 3), dtype=np.float32)
     _kernels.world_rays_kernel(
-        np.ascontiguousarray(cam_rays, np.float32), np.ascontiguousarray(position, np.float32), rot, origins, dirs
+        np.ascontiguousarray(cam_rays, np.float32),
+        np.ascontiguousarray(position, np.float32),
+        rot,
+        origins,
+        dirs,
     )
     return origins, dirs
 
@@ -138,7 +142,9 @@ class Shader:
         # one extra row at the end for "no hit"
         self.tri_normal = np.concatenate([world.normals, [[0.0, 0.0, -1.0]]]).astype(np.float32)
         tri_box = np.repeat(np.arange(world.box_class.shape[0]), 12)
-        self.tri_class = np.concatenate([world.box_class[tri_box], [SemanticClass.OTHER]]).astype(np.uint8)
+        self.tri_class = np.concatenate([world.box_class[tri_box], [SemanticClass.OTHER]]).astype(
+            np.uint8
+        )
         self.tri_color = np.concatenate([world.box_color[tri_box], [sky]]).astype(np.float32)
         axis = np.argmax(np.abs(self.tri_normal), axis=1)
         self.tri_uv_axes = np.array([[1, 2], [0, 2], [0, 1]], dtype=np.int64)[axis]  # (T+1, 2)
@@ -173,7 +179,7 @@ class Shader:
         appearance: Appearance,
         env_index: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """RGB uint8 (R, 3), depth float32 (R,), labels uint8 (R,) for rays of envs ``env_index``."""
+        """Numpy reference of ``shade``: ``env_index`` (R,) gives each ray's env."""
         tri = np.where(hits.triangle >= 0, hits.triangle, self.tri_normal.shape[0] - 1)
         depth = np.clip(hits.distance, NEAR, FAR)
         label = self.tri_class[tri]

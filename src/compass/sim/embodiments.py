@@ -137,7 +137,9 @@ class LocomotionParams:
 
     def __post_init__(self) -> None:
         if self.lag_tau < 0 or self.command_delay_steps < 0 or self.tracking_noise < 0:
-            raise ValueError("locomotion: lag_tau, command_delay_steps, tracking_noise must be >= 0")
+            raise ValueError(
+                "locomotion: lag_tau, command_delay_steps, tracking_noise must be >= 0"
+            )
         if self.accel_limit <= 0 or self.ang_accel_limit <= 0:
             raise ValueError("locomotion: acceleration limits must be > 0")
 
@@ -195,6 +197,10 @@ def get_embodiment(name_or_path: str | Path) -> Embodiment:
         return load_embodiment(text)
     names = builtin_embodiments()
     if text not in names:
-        raise ConfigError(f"unknown embodiment '{text}' (built-in: {', '.join(names)}; or a YAML path)")
-    with resources.as_file(resources.files("compass.sim").joinpath(_ROBOT_DIR, f"{text}.yaml")) as p:
+        raise ConfigError(
+            f"unknown embodiment '{text}' (built-in: {', '.join(names)}; or a YAML path)"
+        )
+    with resources.as_file(
+        resources.files("compass.sim").joinpath(_ROBOT_DIR, f"{text}.yaml")
+    ) as p:
         return load_embodiment(p)

@@ -44,7 +44,7 @@ from compass.sim.occupancy import (
     occupancy_for,
     traversable,
 )
-from compass.sim.raycast import make_ray_engine, build_world
+from compass.sim.raycast import RayEngine, build_world, make_ray_engine
 from compass.sim.rewards import REWARD_TERMS, StepState
 from compass.sim.scenes import Scene, make_scene
 
@@ -100,7 +100,9 @@ class SimCfg:
             raise ValueError("need 0 < goal_min_distance <= goal_max_distance")
         unknown = sorted(set(self.reward_weights) - set(REWARD_TERMS))
         if unknown:
-            raise ValueError(f"unknown reward term '{unknown[0]}' (known: {', '.join(REWARD_TERMS)})")
+            raise ValueError(
+                f"unknown reward term '{unknown[0]}' (known: {', '.join(REWARD_TERMS)})"
+            )
 
 
 @dataclass
@@ -145,7 +147,7 @@ class NavVecEnv:
         self.timing = {"ray_s": 0.0, "step_s": 0.0, "render_s": 0.0}
         self._cam_rays = cfg.camera.camera_rays()
         self._last_obs: dict[str, torch.Tensor] | None = None
-        self.engine = None
+        self.engine: RayEngine | None = None
         self.build_pool(cfg.seed)
 
     # ------------------------------------------------------------------ scene pool
@@ -156,22 +158,35 @@ class NavVecEnv:
         self.instances = [prepare_instance(s, self.embodiment, self.cfg) for s in scenes]
         for i, inst in enumerate(self.instances):
             if inst.valid_cells.size == 0:
-                raise ConfigError(f"scene instance {i} of '{self.cfg.scene}' has no free space for {self.embodiment.name}")
-        if self.engine is not None and hasattr(self.engine, "close"):
+                raise ConfigError(
+                    f"scene instance {i} of '{self.cfg.scene}' has no free space"
+                    f" for {self.embodiment.name}"
+                )
+        if self.engine is not None:
             self.engine.close()
         self.world = build_world(scenes)
-        self.engine = make_ray_engine(self.world, self.cfg.ray_backend, self.cfg.ray_threads) if self.cfg.render else None
+        self.engine = (
+            make_ray_engine(self.world, self.cfg.ray_backend, self.cfg.ray_threads)
+            if self.cfg.render
+            else None
+        )
         self.shader = Shader(self.world, self.cfg.camera)
         self.appearance = Appearance.sample(self.rng, self.num_envs)
         h = max(i.omap.shape[0] for i in self.instances)
         w = max(i.omap.shape[1] for i in self.instances)
         occ = torch.ones(len(self.instances), h, w, dtype=torch.bool)
         for k, inst in enumerate(self.instances):
-            occ[k, : inst.omap.shape[0], : inst.omap.shape[1]] = torch.from_numpy(inst.omap.occupied)
+            occ[k, : inst.omap.shape[0], : inst.omap.shape[1]] = torch.from_numpy(
+                inst.omap.occupied
+            )
         self._occ = occ
-        self._occ_origin = torch.tensor([i.omap.origin for i in self.instances], dtype=torch.float32)
+        self._occ_origin = torch.tensor(
+            [i.omap.origin for i in self.instances], dtype=torch.float32
+        )
         self._occ_shape = torch.tensor([i.omap.shape for i in self.instances])
-        self._footprint = torch.from_numpy(self.embodiment.footprint.sample_points(self.cfg.occupancy_resolution))
+        self._footprint = torch.from_numpy(
+            self.embodiment.footprint.sample_points(self.cfg.occupancy_resolution)
+        )
 
     # ------------------------------------------------------------------ task sampling
     def _sample_task(self, inst_id: int) -> tuple[np.ndarray, np.ndarray]:
@@ -197,7 +212,9 @@ class NavVecEnv:
                 goal = omap.cell_to_world(gr[k], gc[k])
                 yaws = self.rng.uniform(-np.pi, np.pi, 2)
                 return np.array([*start, yaws[0]]), np.array([*goal, yaws[1]])
-        raise RuntimeError(f"could not sample a reachable task in instance {inst_id} of '{cfg.scene}'")
+        raise RuntimeError(
+            f"could not sample a reachable task in instance {inst_id} of '{cfg.scene}'"
+        )
 
     def _reset_envs(self, env_ids: torch.Tensor) -> None:
         if env_ids.numel() == 0:
@@ -215,7 +232,9 @@ class NavVecEnv:
         self.episode_return[env_ids] = 0.0
         for v in self.term_sums.values():
             v[env_ids] = 0.0
-        self.distance[env_ids] = torch.linalg.norm(self.goal[env_ids, :2] - self.pose[env_ids, :2], dim=1)
+        self.distance[env_ids] = torch.linalg.norm(
+            self.goal[env_ids, :2] - self.pose[env_ids, :2], dim=1
+        )
         self.appearance.assign(np.asarray(ids), Appearance.sample(self.rng, len(ids)))
 
     def reset(self, seed: int | None = None) -> tuple[dict[str, torch.Tensor], dict]:
@@ -232,6 +251,26 @@ class NavVecEnv:
         obs = self._observe()
         return obs, {}
 
+    def place(
+        self,
+        env_ids: torch.Tensor | list[int],
+        pose: torch.Tensor,
+        goal: torch.Tensor,
+        instance: int | None = None,
+    ) -> dict[str, torch.Tensor]:
+        """Start new episodes at given poses (K, 3) and goals (K, 3); returns fresh observations.
+
+        For tests, teachers and scripted evaluations that need a known start and goal.
+        """
+        ids = torch.as_tensor(env_ids, dtype=torch.long)
+        self._reset_envs(ids)
+        if instance is not None:
+            self.instance[ids] = instance
+        self.pose[ids] = torch.as_tensor(pose, dtype=torch.float32).reshape(-1, 3)
+        self.goal[ids] = torch.as_tensor(goal, dtype=torch.float32).reshape(-1, 3)
+        self.distance[ids] = torch.linalg.norm(self.goal[ids, :2] - self.pose[ids, :2], dim=1)
+        return self._observe()
+
     # ------------------------------------------------------------------ physics
     def collides(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
         """(N,) whether footprints at ``pose`` (N, 3) overlap obstacles of their instance."""
@@ -246,16 +285,23 @@ class NavVecEnv:
         shape = self._occ_shape[instance]
         inside = (row >= 0) & (row < shape[:, 0:1]) & (col >= 0) & (col < shape[:, 1:2])
         inst = instance[:, None].expand_as(row)
-        hit = self._occ[inst, row.clamp(0, self._occ.shape[1] - 1), col.clamp(0, self._occ.shape[2] - 1)]
+        hit = self._occ[
+            inst, row.clamp(0, self._occ.shape[1] - 1), col.clamp(0, self._occ.shape[2] - 1)
+        ]
         return (hit | ~inside).any(dim=1)
 
     def _validate_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
         a = torch.as_tensor(actions, dtype=torch.float32)
         if a.shape != (self.num_envs, 3):
-            raise ValueError(f"actions: expected shape ({self.num_envs}, 3) for (vx, vy, wz), got {tuple(a.shape)}")
+            raise ValueError(
+                f"actions: expected shape ({self.num_envs}, 3) for (vx, vy, wz),"
+                f" got {tuple(a.shape)}"
+            )
         if not torch.isfinite(a).all():
             bad = torch.nonzero(~torch.isfinite(a))[0].tolist()
-            raise ValueError(f"actions: non-finite value at env {bad[0]}, component {'vx vy wz'.split()[bad[1]]}")
+            raise ValueError(
+                f"actions: non-finite value at env {bad[0]}, component {'vx vy wz'.split()[bad[1]]}"
+            )
         return a
 
     def step(
@@ -287,7 +333,10 @@ class NavVecEnv:
             & ~fell
         )
         if cfg.heading_tolerance is not None:
-            err = torch.atan2(torch.sin(self.goal[:, 2] - self.pose[:, 2]), torch.cos(self.goal[:, 2] - self.pose[:, 2]))
+            err = torch.atan2(
+                torch.sin(self.goal[:, 2] - self.pose[:, 2]),
+                torch.cos(self.goal[:, 2] - self.pose[:, 2]),
+            )
             reached &= err.abs() < cfg.heading_tolerance
         state = StepState(prev_distance, self.distance, reached, collided, fell & ~collided)
         rewards = torch.zeros(self.num_envs)
@@ -328,7 +377,9 @@ class NavVecEnv:
         """Straight-line route in the robot frame: (N, S, 4) segments and (N, S) mask."""
         delta = self.goal[:, :2] - self.pose[:, :2]
         c, s = torch.cos(self.pose[:, 2]), torch.sin(self.pose[:, 2])
-        local = torch.stack([c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]], 1)
+        local = torch.stack(
+            [c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]], 1
+        )
         length = torch.linalg.norm(local, dim=1, keepdim=True)
         direction = local / length.clamp_min(1e-6)
         seg = self.cfg.segment_length
@@ -336,7 +387,9 @@ class NavVecEnv:
         a = torch.minimum(k * seg, length)
         b = torch.minimum((k + 1) * seg, length)
         mask = (k * seg) < length
-        route = torch.cat([direction[:, None] * a[..., None], direction[:, None] * b[..., None]], dim=2)
+        route = torch.cat(
+            [direction[:, None] * a[..., None], direction[:, None] * b[..., None]], dim=2
+        )
         return route * mask[..., None], mask
 
     def camera_poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -390,5 +443,5 @@ class NavVecEnv:
 
     def close(self) -> None:
         """Release the ray engine's threads."""
-        if self.engine is not None and hasattr(self.engine, "close"):
+        if self.engine is not None:
             self.engine.close()

@@ -27,7 +27,9 @@ from compass.sim.embodiments import Embodiment
 class LocomotionModel:
     """Batched velocity-response model of one embodiment for ``num_envs`` envs."""
 
-    def __init__(self, embodiment: Embodiment, num_envs: int, dt: float, generator: torch.Generator):
+    def __init__(
+        self, embodiment: Embodiment, num_envs: int, dt: float, generator: torch.Generator
+    ):
         self.embodiment = embodiment
         self.params = embodiment.locomotion
         self.num_envs = num_envs
@@ -90,7 +92,9 @@ class LocomotionModel:
             velocity = velocity + noise * scale
         self.velocity = velocity
         speed_frac = (velocity[:, 0].abs() + velocity[:, 1].abs()) / float(self.cmd_high[0])
-        self.phase = self.phase + 2 * math.pi * self.params.gait_frequency * self.dt * speed_frac.clamp(0, 1)
+        self.phase = (
+            self.phase + 2 * math.pi * self.params.gait_frequency * self.dt * speed_frac.clamp(0, 1)
+        )
         return velocity, fell
 
     def camera_offset(self) -> torch.Tensor:
@@ -114,5 +118,7 @@ def integrate_pose(pose: torch.Tensor, velocity: torch.Tensor, dt: float) -> tor
     c, s = torch.cos(yaw_mid), torch.sin(yaw_mid)
     dx = (c * velocity[:, 0] - s * velocity[:, 1]) * dt
     dy = (s * velocity[:, 0] + c * velocity[:, 1]) * dt
-    yaw = torch.atan2(torch.sin(pose[:, 2] + velocity[:, 2] * dt), torch.cos(pose[:, 2] + velocity[:, 2] * dt))
+    yaw = torch.atan2(
+        torch.sin(pose[:, 2] + velocity[:, 2] * dt), torch.cos(pose[:, 2] + velocity[:, 2] * dt)
+    )
     return torch.stack([pose[:, 0] + dx, pose[:, 1] + dy, yaw], dim=1)

@@ -33,7 +33,8 @@ class OccupancyMap:
     @property
     def shape(self) -> tuple[int, int]:
         """(H, W) of the grid."""
-        return self.occupied.shape  # type: ignore[return-value]
+        h, w = self.occupied.shape
+        return int(h), int(w)
 
     def world_to_cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Integer (row, col) of world points (..., 2); may be out of range."""
@@ -41,7 +42,7 @@ class OccupancyMap:
         row = np.floor((xy[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
         return row, col
 
-    def cell_to_world(self, row: np.ndarray, col: np.ndarray) -> np.ndarray:
+    def cell_to_world(self, row: np.ndarray | int, col: np.ndarray | int) -> np.ndarray:
         """World (x, y) of cell centres, shape (..., 2)."""
         x = self.origin[0] + (np.asarray(col) + 0.5) * self.resolution
         y = self.origin[1] + (np.asarray(row) + 0.5) * self.resolution
@@ -129,7 +130,7 @@ def footprint_collides(
     c, s = np.cos(pose[..., 2:3]), np.sin(pose[..., 2:3])
     wx = pose[..., 0:1] + c * pts[:, 0] - s * pts[:, 1]
     wy = pose[..., 1:2] + s * pts[:, 0] + c * pts[:, 1]
-    return omap.is_occupied(np.stack([wx, wy], axis=-1)).any(axis=-1)
+    return np.asarray(omap.is_occupied(np.stack([wx, wy], axis=-1)).any(axis=-1))
 
 
 def traversable(omap: OccupancyMap, embodiment: Embodiment, margin: float = 0.05) -> np.ndarray:
@@ -143,7 +144,9 @@ def connected_components(free: np.ndarray) -> np.ndarray:
     return labels.astype(np.int32)
 
 
-def segment_blocked(free: np.ndarray, omap: OccupancyMap, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def segment_blocked(
+    free: np.ndarray, omap: OccupancyMap, a: np.ndarray, b: np.ndarray
+) -> np.ndarray:
     """Whether straight segments a->b (N, 2) leave the ``free`` cells anywhere."""
     length = np.linalg.norm(b - a, axis=-1)
     n = max(2, int(np.ceil(length.max() / (0.5 * omap.resolution))) + 1)
@@ -154,4 +157,4 @@ def segment_blocked(free: np.ndarray, omap: OccupancyMap, a: np.ndarray, b: np.n
     inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
     ok = np.zeros(row.shape, dtype=bool)
     ok[inside] = free[row[inside], col[inside]]
-    return ~ok.all(axis=1)
+    return np.asarray(~ok.all(axis=1))

@@ -1,0 +1,69 @@
+"""Simulator throughput: env-steps per second and the ray engine's share of a step.
+
+Prints one JSON object per env count. Each step includes locomotion, collision, rewards,
+auto-resets and rendering RGB + depth + semantics for every env.
+
+    python benchmarks/sim_throughput.py [--envs 1,8,64,256] [--seconds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import torch
+
+from compass.sim.camera import CameraCfg
+from compass.sim.env import NavVecEnv, SimCfg
+
+
+def measure(num_envs: int, seconds: float, scene: str, height: int, width: int, embodiment: str) -> dict:
+    """Step ``num_envs`` envs with a forward-driving policy for about ``seconds``."""
+    cfg = SimCfg(
+        num_envs=num_envs, scene=scene, embodiment=embodiment, pool_size=8, camera=CameraCfg(height, width)
+    )
+    env = NavVecEnv(cfg)
+    env.reset()
+    g = torch.Generator().manual_seed(0)
+    actions = torch.zeros(num_envs, 3)
+    for _ in range(5):  # warm up (numba compile, allocator)
+        env.step(actions)
+    env.timing.update(ray_s=0.0, render_s=0.0, step_s=0.0)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds or steps < 3:
+        actions = torch.rand(num_envs, 3, generator=g) * torch.tensor([1.2, 0.2, 1.0]) - torch.tensor([0.2, 0.1, 0.5])
+        env.step(actions)
+        steps += 1
+    elapsed = time.perf_counter() - t0
+    env.close()
+    return {
+        "num_envs": num_envs,
+        "steps_per_s": round(steps * num_envs / elapsed, 1),
+        "ray_fraction": round(env.timing["ray_s"] / elapsed, 3),
+        "render_fraction": round(env.timing["render_s"] / elapsed, 3),
+        "height": height,
+        "width": width,
+        "scene": scene,
+        "embodiment": embodiment,
+        "cpus": os.cpu_count(),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", default="1,8,64,256")
+    parser.add_argument("--seconds", type=float, default=3.0)
+    parser.add_argument("--scene", default="training_mix")
+    parser.add_argument("--embodiment", default="carter")
+    parser.add_argument("--height", type=int, default=64)
+    parser.add_argument("--width", type=int, default=96)
+    args = parser.parse_args()
+    torch.set_num_threads(os.cpu_count() or 1)
+    for n in (int(x) for x in args.envs.split(",")):
+        print(json.dumps(measure(n, args.seconds, args.scene, args.height, args.width, args.embodiment)), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,141 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from conftest import make_env, write_scene
+
+from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.camera import CameraCfg
+from compass.sim.scenes import EVAL_FAMILIES
+
+
+def _rollout(env: NavVecEnv, steps: int, seed: int):
+    obs, _ = env.reset(seed=seed)
+    g = torch.Generator().manual_seed(123)
+    frames, rewards = [obs], []
+    for _ in range(steps):
+        a = (torch.rand(env.num_envs, 3, generator=g) - 0.3) * torch.tensor([1.5, 0.4, 1.5])
+        obs, r, te, tr, _ = env.step(a)
+        frames.append(obs)
+        rewards.append(r)
+    return frames, torch.stack(rewards)
+
+
+def test_same_seed_gives_identical_observations_and_rewards():
+    def make():
+        return NavVecEnv(SimCfg(num_envs=3, embodiment="h1", scene="office", pool_size=2, camera=CameraCfg(16, 24), seed=5))
+
+    fa, ra = _rollout(make(), 40, seed=11)
+    fb, rb = _rollout(make(), 40, seed=11)
+    assert torch.equal(ra, rb)
+    for a, b in zip(fa, fb, strict=True):
+        for k in a:
+            assert torch.equal(a[k], b[k]), k
+    fc, rc = _rollout(make(), 40, seed=12)
+    assert not torch.equal(fa[0]["pose"], fc[0]["pose"])
+
+
+def test_goal_reached_needs_radius_and_stop(open_scene):
+    env = make_env(open_scene, render=False)
+    w = env.cfg.reward_weights
+    env.place([0], torch.tensor([[5.0, 5.0, 0.0]]), torch.tensor([[5.3, 5.0, 0.0]]), instance=0)
+    _, rew, term, trunc, info = env.step(torch.zeros(1, 3))
+    assert bool(term[0]) and bool(info["success"][0]) and not bool(trunc[0])
+    assert abs(float(rew[0]) - w["goal_reached"]) < 1e-4  # no progress while standing
+    assert info["episode"]["env_ids"].tolist() == [0]
+    # moving through the goal area too fast is not a success
+    env.place([0], torch.tensor([[5.0, 5.0, 0.0]]), torch.tensor([[5.3, 5.0, 0.0]]), instance=0)
+    env.loco.velocity[0] = torch.tensor([1.0, 0.0, 0.0])
+    _, _, term, _, info = env.step(torch.tensor([[1.0, 0.0, 0.0]]))
+    assert not bool(info["success"][0])
+
+
+def test_progress_reward_equals_weight_times_distance(open_scene):
+    env = make_env(open_scene, render=False)
+    env.place([0], torch.tensor([[2.0, 5.0, 0.0]]), torch.tensor([[9.0, 5.0, 0.0]]), instance=0)
+    before = float(env.distance[0])
+    _, rew, _, _, _ = env.step(torch.tensor([[1.0, 0.0, 0.0]]))
+    after = float(env.distance[0])
+    assert after < before
+    assert abs(float(rew[0]) - env.cfg.reward_weights["progress"] * (before - after)) < 1e-4
+
+
+def test_time_out_is_a_truncation(open_scene):
+    env = make_env(open_scene, render=False, episode_length=5)
+    env.place([0], torch.tensor([[2.0, 5.0, 0.0]]), torch.tensor([[6.0, 5.0, 0.0]]), instance=0)
+    for i in range(5):
+        _, _, term, trunc, info = env.step(torch.zeros(1, 3))
+        assert not bool(term[0])
+        assert bool(trunc[0]) == (i == 4)
+    assert bool(info["time_outs"][0]) and int(info["episode"]["length"][0]) == 5
+    assert int(env.step_count[0]) == 0  # auto-reset
+
+
+def test_fall_terminates_humanoid(open_scene):
+    env = make_env(open_scene, embodiment="h1", render=False)
+    env.place([0], torch.tensor([[1.0, 6.0, 0.0]]), torch.tensor([[11.0, 6.0, 0.0]]), instance=0)
+    fell = False
+    for _ in range(40):
+        _, _, term, _, info = env.step(torch.tensor([[1.0, 0.0, 0.0]]))
+        assert not bool(term[0])
+        if float(env.loco.velocity[0, 0]) > 0.9:
+            break
+    _, rew, term, _, info = env.step(torch.zeros(1, 3))
+    _, rew2, term2, _, info2 = env.step(torch.zeros(1, 3))
+    fell = bool(info["fall"][0]) or bool(info2["fall"][0])
+    assert fell and (bool(term[0]) or bool(term2[0]))
+
+
+@pytest.mark.parametrize("family", EVAL_FAMILIES)
+def test_sampled_tasks_are_valid_and_reachable(family):
+    env = NavVecEnv(SimCfg(num_envs=16, scene=family, pool_size=2, embodiment="h1", render=False, seed=3))
+    env.reset()
+    from scipy import ndimage
+
+    for i in range(16):
+        inst = env.instances[int(env.instance[i])]
+        start, goal = env.pose[i].numpy(), env.goal[i].numpy()
+        d = np.linalg.norm(goal[:2] - start[:2])
+        assert 2.0 - 0.1 <= d <= 5.0 + 0.1
+        omap = inst.omap
+        assert omap.distance(start[None, :2])[0] >= env.cfg.clearance
+        assert omap.distance(goal[None, :2])[0] >= env.cfg.clearance
+        # independent flood fill over cells the robot's centre can occupy
+        free = omap.sdf >= env.embodiment.footprint.inscribed_radius + 0.05
+        rs, cs = omap.world_to_cell(start[:2])
+        seed = np.zeros_like(free)
+        seed[rs, cs] = True
+        reach = ndimage.binary_propagation(seed, structure=np.ones((3, 3)), mask=free)
+        rg, cg = omap.world_to_cell(goal[:2])
+        assert reach[rg, cg]
+
+
+def test_goal_never_in_a_sealed_room(tmp_path):
+    # a wall with no door splits the room; every goal must be on the start's side
+    path = write_scene(tmp_path / "split.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 12.0, 2.0]}])
+    env = make_env(path, n=32, render=False)
+    env.reset()
+    side = (env.pose[:, 0] > 6.0) == (env.goal[:, 0] > 6.0)
+    assert bool(side.all())
+
+
+def test_route_observation(open_scene):
+    env = make_env(open_scene, render=False)
+    obs = env.place([0], torch.tensor([[2.0, 2.0, np.pi / 2]]), torch.tensor([[2.0, 5.5, 0.0]]), instance=0)
+    route, mask = obs["route"][0], obs["route_mask"][0]
+    assert mask.tolist() == [True] * 4 + [False] * 6
+    # goal straight ahead (robot faces +y): segments along the robot's x axis
+    assert torch.allclose(route[0], torch.tensor([0.0, 0.0, 1.0, 0.0]), atol=1e-5)
+    assert torch.allclose(route[3], torch.tensor([3.0, 0.0, 3.5, 0.0]), atol=1e-5)
+    assert torch.all(route[4:] == 0)
+    assert torch.allclose(obs["goal_heading"][0], torch.tensor([0.0, -1.0]), atol=1e-5)
+
+
+def test_bad_actions_raise_one_line_errors(open_scene):
+    env = make_env(open_scene, n=2, render=False)
+    env.reset()
+    with pytest.raises(ValueError, match=r"actions: expected shape \(2, 3\)"):
+        env.step(torch.zeros(2, 2))
+    with pytest.raises(ValueError, match="actions: non-finite value at env 1, component vy"):
+        env.step(torch.tensor([[0.0, 0.0, 0.0], [0.0, float("nan"), 0.0]]))
