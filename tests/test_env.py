@@ -24,7 +24,16 @@ def _rollout(env: NavVecEnv, steps: int, seed: int):
 
 def test_same_seed_gives_identical_observations_and_rewards():
     def make():
-        return NavVecEnv(SimCfg(num_envs=3, embodiment="h1", scene="office", pool_size=2, camera=CameraCfg(16, 24), seed=5))
+        return NavVecEnv(
+            SimCfg(
+                num_envs=3,
+                embodiment="h1",
+                scene="office",
+                pool_size=2,
+                camera=CameraCfg(16, 24),
+                seed=5,
+            )
+        )
 
     fa, ra = _rollout(make(), 40, seed=11)
     fb, rb = _rollout(make(), 40, seed=11)
@@ -69,6 +78,9 @@ def test_time_out_is_a_truncation(open_scene):
         assert not bool(term[0])
         assert bool(trunc[0]) == (i == 4)
     assert bool(info["time_outs"][0]) and int(info["episode"]["length"][0]) == 5
+    # the final observation is the episode's last, for bootstrapping time-outs
+    assert torch.equal(info["final_obs"]["pose"], info["final_pose"])
+    assert torch.allclose(info["final_obs"]["goal"][0], torch.tensor([6.0, 5.0, 0.0]))
     assert int(env.step_count[0]) == 0  # auto-reset
 
 
@@ -89,7 +101,9 @@ def test_fall_terminates_humanoid(open_scene):
 
 @pytest.mark.parametrize("family", EVAL_FAMILIES)
 def test_sampled_tasks_are_valid_and_reachable(family):
-    env = NavVecEnv(SimCfg(num_envs=16, scene=family, pool_size=2, embodiment="h1", render=False, seed=3))
+    env = NavVecEnv(
+        SimCfg(num_envs=16, scene=family, pool_size=2, embodiment="h1", render=False, seed=3)
+    )
     env.reset()
     from scipy import ndimage
 
@@ -113,7 +127,9 @@ def test_sampled_tasks_are_valid_and_reachable(family):
 
 def test_goal_never_in_a_sealed_room(tmp_path):
     # a wall with no door splits the room; every goal must be on the start's side
-    path = write_scene(tmp_path / "split.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 12.0, 2.0]}])
+    path = write_scene(
+        tmp_path / "split.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 12.0, 2.0]}]
+    )
     env = make_env(path, n=32, render=False)
     env.reset()
     side = (env.pose[:, 0] > 6.0) == (env.goal[:, 0] > 6.0)
@@ -122,7 +138,9 @@ def test_goal_never_in_a_sealed_room(tmp_path):
 
 def test_route_observation(open_scene):
     env = make_env(open_scene, render=False)
-    obs = env.place([0], torch.tensor([[2.0, 2.0, np.pi / 2]]), torch.tensor([[2.0, 5.5, 0.0]]), instance=0)
+    obs = env.place(
+        [0], torch.tensor([[2.0, 2.0, np.pi / 2]]), torch.tensor([[2.0, 5.5, 0.0]]), instance=0
+    )
     route, mask = obs["route"][0], obs["route_mask"][0]
     assert mask.tolist() == [True] * 4 + [False] * 6
     # goal straight ahead (robot faces +y): segments along the robot's x axis

@@ -31,7 +31,9 @@ def test_user_robot_yaml_loads_like_builtins(tmp_path):
     path.write_text(yaml.safe_dump(ROBOT))
     bot = get_embodiment(str(path))
     assert bot.name == "my_bot" and bot.locomotion.lag_tau == 0.0
-    env = NavVecEnv(SimCfg(num_envs=1, embodiment=str(path), scene="office", pool_size=1, render=False))
+    env = NavVecEnv(
+        SimCfg(num_envs=1, embodiment=str(path), scene="office", pool_size=1, render=False)
+    )
     env.reset()
     assert env.embodiment == bot
 
@@ -79,9 +81,21 @@ def test_unknown_names():
         ({"bounds": [0, 0, 5]}, r"bounds: expected a list of 4 numbers"),
         ({"bounds": [0, 0, 5, 5], "boxes": "none"}, "boxes: expected a list"),
         ({"bounds": [5, 0, 0, 5], "boxes": []}, "need xmin < xmax"),
-        ({"bounds": [0, 0, 5, 5], "boxes": [{"center": [1, 1], "size": [1, 1, 1]}]}, r"boxes\[0\]\.center"),
-        ({"bounds": [0, 0, 5, 5], "boxes": [{"center": [1, 1, 1], "size": [1, 0, 1]}]}, "extents must be > 0"),
-        ({"bounds": [0, 0, 5, 5], "boxes": [{"center": [1, 1, 1], "size": [1, 1, 1], "class": "lava"}]}, "unknown class 'lava'"),
+        (
+            {"bounds": [0, 0, 5, 5], "boxes": [{"center": [1, 1], "size": [1, 1, 1]}]},
+            r"boxes\[0\]\.center",
+        ),
+        (
+            {"bounds": [0, 0, 5, 5], "boxes": [{"center": [1, 1, 1], "size": [1, 0, 1]}]},
+            "extents must be > 0",
+        ),
+        (
+            {
+                "bounds": [0, 0, 5, 5],
+                "boxes": [{"center": [1, 1, 1], "size": [1, 1, 1], "class": "lava"}],
+            },
+            "unknown class 'lava'",
+        ),
         ({"bounds": [0, 0, 5, 5], "boxes": [], "walls": 1}, "unknown field 'walls'"),
     ],
 )

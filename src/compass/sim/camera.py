@@ -86,6 +86,10 @@ class Appearance:
             tex_phase=rng.uniform(0, 2 * np.pi, (n, NUM_CLASSES, 2)).astype(np.float32),
         )
 
+    def subset(self, env_ids: np.ndarray) -> Appearance:
+        """The rows ``env_ids`` as a new ``Appearance``."""
+        return Appearance(**{k: getattr(self, k)[env_ids] for k in self.__dataclass_fields__})
+
     def assign(self, env_ids: np.ndarray, other: Appearance) -> None:
         """Overwrite the rows ``env_ids`` with ``other`` (same length as ``env_ids``)."""
         for name in self.__dataclass_fields__:

@@ -90,6 +90,8 @@ class SimCfg:
     ray_backend: str = "embree"
     ray_threads: int | None = None
     render: bool = True
+    final_observation: bool = True
+    """Put the last observation of each finished episode in ``infos["final_obs"]``."""
     """Set False to skip the camera (e.g. a teacher that needs no images)."""
     seed: int = 0
 
@@ -146,13 +148,13 @@ class NavVecEnv:
         self.term_sums = {k: torch.zeros(n) for k in cfg.reward_weights}
         self.timing = {"ray_s": 0.0, "step_s": 0.0, "render_s": 0.0}
         self._cam_rays = cfg.camera.camera_rays()
-        self._last_obs: dict[str, torch.Tensor] | None = None
         self.engine: RayEngine | None = None
         self.build_pool(cfg.seed)
 
     # ------------------------------------------------------------------ scene pool
     def build_pool(self, seed: int) -> None:
         """(Re)generate the scene instances and the ray-cast world (the expensive part)."""
+        self._pool_seed = seed
         rng = np.random.default_rng([seed, 7919])
         scenes = [make_scene(self.cfg.scene, rng) for _ in range(self.cfg.pool_size)]
         self.instances = [prepare_instance(s, self.embodiment, self.cfg) for s in scenes]
@@ -239,7 +241,7 @@ class NavVecEnv:
 
     def reset(self, seed: int | None = None) -> tuple[dict[str, torch.Tensor], dict]:
         """Reset every env; with a seed, the whole env (scenes included) is reseeded."""
-        if seed is not None and seed != self.cfg.seed:
+        if seed is not None and seed != self._pool_seed:
             self.rng = np.random.default_rng(seed)
             self.generator.manual_seed(seed)
             self.build_pool(seed)
@@ -248,7 +250,7 @@ class NavVecEnv:
             self.generator.manual_seed(seed)
             self.appearance = Appearance.sample(self.rng, self.num_envs)
         self._reset_envs(torch.arange(self.num_envs))
-        obs = self._observe()
+        obs = self.observe()
         return obs, {}
 
     def place(
@@ -269,7 +271,7 @@ class NavVecEnv:
         self.pose[ids] = torch.as_tensor(pose, dtype=torch.float32).reshape(-1, 3)
         self.goal[ids] = torch.as_tensor(goal, dtype=torch.float32).reshape(-1, 3)
         self.distance[ids] = torch.linalg.norm(self.goal[ids, :2] - self.pose[ids, :2], dim=1)
-        return self._observe()
+        return self.observe()
 
     # ------------------------------------------------------------------ physics
     def collides(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
@@ -367,16 +369,18 @@ class NavVecEnv:
                 **{f"reward/{k}": v[done_ids].clone() for k, v in self.term_sums.items()},
             }
             infos["final_pose"] = self.pose[done_ids].clone()
+            if self.cfg.final_observation:
+                infos["final_obs"] = self.observe(done_ids)
         self._reset_envs(done_ids)
         self.timing["step_s"] += time.perf_counter() - t0
-        obs = self._observe()
+        obs = self.observe()
         return obs, rewards, terminated, truncated, infos
 
     # ------------------------------------------------------------------ observations
-    def _route(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Straight-line route in the robot frame: (N, S, 4) segments and (N, S) mask."""
-        delta = self.goal[:, :2] - self.pose[:, :2]
-        c, s = torch.cos(self.pose[:, 2]), torch.sin(self.pose[:, 2])
+    def _route(self, pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Straight-line route in the robot frame: (K, S, 4) segments and (K, S) mask."""
+        delta = goal[:, :2] - pose[:, :2]
+        c, s = torch.cos(pose[:, 2]), torch.sin(pose[:, 2])
         local = torch.stack(
             [c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]], 1
         )
@@ -392,54 +396,61 @@ class NavVecEnv:
         )
         return route * mask[..., None], mask
 
-    def camera_poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """World camera positions (N, 3), yaws (N,) and pitches (N,) including gait motion."""
+    def camera_poses(
+        self, env_ids: torch.Tensor | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World camera positions (K, 3), yaws (K,) and pitches (K,) including gait motion."""
+        ids = slice(None) if env_ids is None else env_ids
         mount = self.embodiment.camera
-        off = self.loco.camera_offset()
-        yaw = self.pose[:, 2]
+        off = self.loco.camera_offset()[ids]
+        pose = self.pose[ids]
+        yaw = pose[:, 2]
         c, s = torch.cos(yaw), torch.sin(yaw)
-        x = self.pose[:, 0] + c * mount.forward - s * off[:, 1]
-        y = self.pose[:, 1] + s * mount.forward + c * off[:, 1]
-        world_xy = torch.stack([x, y], 1) + torch.from_numpy(self.world.offsets)[self.instance]
-        pos = torch.cat([world_xy, (mount.height + off[:, 0])[:, None]], 1)
-        pitch = np.full(self.num_envs, math.radians(mount.pitch_deg), dtype=np.float32)
+        x = pose[:, 0] + c * mount.forward - s * off[:, 1]
+        y = pose[:, 1] + s * mount.forward + c * off[:, 1]
+        offsets = torch.from_numpy(self.world.offsets)[self.instance[ids]]
+        pos = torch.cat([torch.stack([x, y], 1) + offsets, (mount.height + off[:, 0])[:, None]], 1)
+        pitch = np.full(pose.shape[0], math.radians(mount.pitch_deg), dtype=np.float32)
         return pos.numpy(), (yaw + off[:, 2]).numpy(), pitch
 
-    def _render(self) -> dict[str, torch.Tensor]:
-        cam = self.cfg.camera
-        n, hh, ww = self.num_envs, cam.height, cam.width
+    def _render(self, env_ids: torch.Tensor | None) -> dict[str, torch.Tensor]:
         if self.engine is None:
             return {}
+        cam = self.cfg.camera
+        hh, ww = cam.height, cam.width
         t0 = time.perf_counter()
-        pos, yaw, pitch = self.camera_poses()
+        pos, yaw, pitch = self.camera_poses(env_ids)
         origins, dirs = world_rays(self._cam_rays, pos, yaw, pitch)
         t1 = time.perf_counter()
         hits = self.engine.cast(origins, dirs, 20.0)
         t2 = time.perf_counter()
-        rgb, depth, label = self.shader.shade(hits, origins, dirs, self.appearance, hh * ww)
+        appearance = self.appearance if env_ids is None else self.appearance.subset(env_ids.numpy())
+        rgb, depth, label = self.shader.shade(hits, origins, dirs, appearance, hh * ww)
         self.timing["ray_s"] += t2 - t1
         self.timing["render_s"] += time.perf_counter() - t0
+        k = pos.shape[0]
         return {
-            "rgb": torch.from_numpy(rgb.reshape(n, hh, ww, 3)),
-            "depth": torch.from_numpy(depth.reshape(n, hh, ww)),
-            "semantics": torch.from_numpy(label.reshape(n, hh, ww)),
+            "rgb": torch.from_numpy(rgb.reshape(k, hh, ww, 3)),
+            "depth": torch.from_numpy(depth.reshape(k, hh, ww)),
+            "semantics": torch.from_numpy(label.reshape(k, hh, ww)),
         }
 
-    def _observe(self) -> dict[str, torch.Tensor]:
-        route, mask = self._route()
-        rel = self.goal[:, 2] - self.pose[:, 2]
-        obs = {
-            "speed": self.loco.velocity.clone(),
+    def observe(self, env_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Observations of all envs, or of ``env_ids`` only (see the module docstring)."""
+        ids = slice(None) if env_ids is None else env_ids
+        pose, goal = self.pose[ids], self.goal[ids]
+        route, mask = self._route(pose, goal)
+        rel = goal[:, 2] - pose[:, 2]
+        return {
+            "speed": self.loco.velocity[ids].clone(),
             "route": route,
             "route_mask": mask,
             "goal_heading": torch.stack([torch.cos(rel), torch.sin(rel)], 1),
-            "prev_action": self.prev_action.clone(),
-            "pose": self.pose.clone(),
-            "goal": self.goal.clone(),
-            **self._render(),
+            "prev_action": self.prev_action[ids].clone(),
+            "pose": pose.clone(),
+            "goal": goal.clone(),
+            **self._render(env_ids),
         }
-        self._last_obs = obs
-        return obs
 
     def close(self) -> None:
         """Release the ray engine's threads."""

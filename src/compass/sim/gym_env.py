@@ -10,7 +10,9 @@ embodiment::
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
-    envs = gymnasium.make_vec("compass/Nav-h1-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    envs = gymnasium.make_vec(
+        "compass/Nav-h1-v0", num_envs=8, vectorization_mode="vector_entry_point"
+    )
 
 Observations are dicts of numpy arrays (the policy keys of ``compass.sim.env``, plus the
 privileged keys with ``privileged=True``); ``route_mask`` comes as int8 0/1
@@ -18,13 +20,13 @@ privileged keys with ``privileged=True``); ``route_mask`` comes as int8 0/1
 commands outside them are clipped by the simulator. Episodes truncate after
 ``SimCfg.episode_length`` (256) steps.
 
-Auto-reset: ``NavVecEnv`` resets a finished env inside ``step``, so the observation returned
-together with ``terminated`` or ``truncated`` is already the *first observation of the next
-episode*; the final observation itself is not available, only ``info["final_pose"]`` and
-``info["episode"]``. ``NavGymEnv``: the episode is over all the same; the next ``reset()``
-without a seed returns (a copy of) that observation instead of sampling yet another task,
-and ``reset(seed=...)`` always reseeds. ``NavGymVectorEnv`` follows
-``AutoresetMode.SAME_STEP`` except that ``infos`` carries no ``final_obs``.
+Auto-reset: ``NavVecEnv`` resets a finished env inside ``step`` and hands the episode's
+last observation over in ``infos["final_obs"]``. ``NavGymEnv`` returns that final
+observation with ``terminated``/``truncated``; the next ``reset()`` without a seed returns
+the first observation of the episode the simulator already began, and ``reset(seed=...)``
+always reseeds. ``NavGymVectorEnv`` follows ``AutoresetMode.SAME_STEP``: the returned
+observation is the new episode's first, ``infos["final_obs"]`` (with mask ``_final_obs``)
+the old one's last.
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ def observation_space(cfg: SimCfg, embodiment: Embodiment, privileged: bool = Fa
     """
     h, w, s = cfg.camera.height, cfg.camera.width, cfg.route_segments
     reach = np.float32(s * cfg.segment_length * 1.0001)
-    unbounded_pose = spaces.Box(
+    pose_box = spaces.Box(
         np.array([-np.inf, -np.inf, -np.pi], np.float32),
         np.array([np.inf, np.inf, np.pi], np.float32),
     )
@@ -80,8 +82,8 @@ def observation_space(cfg: SimCfg, embodiment: Embodiment, privileged: bool = Fa
         "prev_action": spaces.Box(act.low, act.high, dtype=np.float32),
         "depth": spaces.Box(NEAR, FAR, (h, w), np.float32),
         "semantics": spaces.Box(0, NUM_CLASSES - 1, (h, w), np.uint8),
-        "pose": unbounded_pose,
-        "goal": deepcopy(unbounded_pose),
+        "pose": pose_box,
+        "goal": deepcopy(pose_box),
     }
     keys = POLICY_KEYS + (PRIVILEGED_KEYS if privileged else ())
     return spaces.Dict({k: space[k] for k in keys if cfg.render or k not in IMAGE_KEYS})
@@ -96,7 +98,7 @@ def make_sim_cfg(
     camera_width: int | None,
     seed: int | None,
 ) -> SimCfg:
-    """``sim_cfg`` (default ``SimCfg()``) with every argument that is not None replacing its field."""
+    """``sim_cfg`` (default ``SimCfg()``) with each argument that is not None as its field."""
     cfg = sim_cfg or SimCfg()
     camera = replace(
         cfg.camera,
@@ -138,28 +140,7 @@ def _check_options(options: dict[str, Any] | None) -> None:
         raise ValueError(f"options: no reset options are supported, got {sorted(options)}")
 
 
-class _SeededSim:
-    """A ``NavVecEnv`` whose seeded resets are reproducible whatever came before.
-
-    ``NavVecEnv.reset(seed)`` rebuilds the scene pool only when ``seed != cfg.seed``, so
-    ``reset(seed=5)`` then ``reset(seed=cfg.seed)`` would keep seed 5's scenes; this
-    rebuilds them first in that case.
-    """
-
-    def __init__(self, cfg: SimCfg):
-        self.sim = NavVecEnv(cfg)
-        self.pool_seed = cfg.seed
-
-    def reset(self, seed: int | None) -> dict[str, torch.Tensor]:
-        """Reset every env (reseeding everything when ``seed`` is given)."""
-        if seed is not None and seed == self.sim.cfg.seed and self.pool_seed != seed:
-            self.sim.build_pool(seed)
-        obs, _ = self.sim.reset(seed)
-        self.pool_seed = self.pool_seed if seed is None else seed
-        return obs
-
-
-class NavGymEnv(gymnasium.Env[Obs, np.ndarray]):
+class NavGymEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
     """One navigation env as a ``gymnasium.Env`` (see the module docstring on auto-reset).
 
     Arguments that are None keep the value of ``sim_cfg`` (default ``SimCfg()``);
@@ -179,12 +160,12 @@ class NavGymEnv(gymnasium.Env[Obs, np.ndarray]):
         sim_cfg: SimCfg | None = None,
     ):
         cfg = make_sim_cfg(sim_cfg, 1, embodiment, scene, camera_height, camera_width, seed)
-        self._sim = _SeededSim(cfg)
-        self.sim = self._sim.sim
+        self.sim = NavVecEnv(cfg)
         self.privileged = privileged
-        self.observation_space = observation_space(cfg, self.sim.embodiment, privileged)
+        obs_space = observation_space(cfg, self.sim.embodiment, privileged)
+        self.observation_space = obs_space
         self.action_space = action_space(self.sim.embodiment)
-        self._keys = tuple(self.observation_space.spaces)
+        self._keys = tuple(obs_space.spaces)
         self._next_obs: Obs | None = None
         """First observation of the episode ``NavVecEnv`` started when the last one ended."""
 
@@ -198,7 +179,7 @@ class NavGymEnv(gymnasium.Env[Obs, np.ndarray]):
             obs, self._next_obs = self._next_obs, None
             return obs, {}
         self._next_obs = None
-        return _to_numpy(self._sim.reset(seed), self._keys, 0), {}
+        return _to_numpy(self.sim.reset(seed)[0], self._keys, 0), {}
 
     def step(self, action: np.ndarray) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
         """Apply one (vx, vy, wz) command; after an episode's end, obs is the next first one."""
@@ -212,7 +193,8 @@ class NavGymEnv(gymnasium.Env[Obs, np.ndarray]):
             episode = infos["episode"]
             info["episode"] = {k: v[0].item() for k, v in episode.items() if k != "env_ids"}
             info["final_pose"] = infos["final_pose"][0].numpy()
-            self._next_obs = deepcopy(out)
+            self._next_obs = out
+            out = _to_numpy(infos["final_obs"], self._keys, 0)
         return out, float(rewards[0]), terminated, truncated, info
 
     def close(self) -> None:
@@ -227,7 +209,7 @@ def _scatter(values: np.ndarray, ids: np.ndarray, n: int) -> np.ndarray:
     return full
 
 
-def vector_infos(infos: dict[str, Any], n: int) -> dict[str, Any]:
+def vector_infos(infos: dict[str, Any], n: int, keys: tuple[str, ...]) -> dict[str, Any]:
     """``NavVecEnv.step`` infos in Gymnasium's vector layout (N-long arrays, ``_key`` masks)."""
     out: dict[str, Any] = {k: infos[k].numpy().copy() for k in FLAG_KEYS}
     out["reward_terms"] = {k: v.numpy().copy() for k, v in infos["reward_terms"].items()}
@@ -238,6 +220,9 @@ def vector_infos(infos: dict[str, Any], n: int) -> dict[str, Any]:
         out["_episode"] = _scatter(np.ones(len(ids), bool), ids, n)
         out["final_pose"] = _scatter(infos["final_pose"].numpy(), ids, n)
         out["_final_pose"] = out["_episode"].copy()
+        final = _to_numpy(infos["final_obs"], keys)
+        out["final_obs"] = {k: _scatter(v, ids, n) for k, v in final.items()}
+        out["_final_obs"] = out["_episode"].copy()
     return out
 
 
@@ -247,7 +232,7 @@ class NavGymVectorEnv(VectorEnv[Obs, np.ndarray, np.ndarray]):
     Arguments as for ``NavGymEnv``; ``num_envs`` None keeps ``sim_cfg.num_envs``. Infos hold
     the flags ``success``, ``collision``, ``fall``, ``time_outs`` and ``reward_terms``
     (N,) each, and for finished envs ``episode`` and ``final_pose`` with ``_episode`` and
-    ``_final_pose`` masks; there is no ``final_obs`` (see the module docstring).
+    ``_final_pose`` masks, and ``final_obs`` with ``_final_obs`` (see the module docstring).
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -264,15 +249,15 @@ class NavGymVectorEnv(VectorEnv[Obs, np.ndarray, np.ndarray]):
         sim_cfg: SimCfg | None = None,
     ):
         cfg = make_sim_cfg(sim_cfg, num_envs, embodiment, scene, camera_height, camera_width, seed)
-        self._sim = _SeededSim(cfg)
-        self.sim = self._sim.sim
+        self.sim = NavVecEnv(cfg)
         self.num_envs = cfg.num_envs
         self.privileged = privileged
-        self.single_observation_space = observation_space(cfg, self.sim.embodiment, privileged)
+        obs_space = observation_space(cfg, self.sim.embodiment, privileged)
+        self.single_observation_space = obs_space
         self.single_action_space = action_space(self.sim.embodiment)
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.observation_space = batch_space(obs_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._keys = tuple(self.single_observation_space.spaces)
+        self._keys = tuple(obs_space.spaces)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -280,21 +265,19 @@ class NavGymVectorEnv(VectorEnv[Obs, np.ndarray, np.ndarray]):
         """Reset every env (one int seed reseeds all of them, scenes included)."""
         _check_options(options)
         super().reset(seed=seed)
-        return _to_numpy(self._sim.reset(seed), self._keys), {}
+        return _to_numpy(self.sim.reset(seed)[0], self._keys), {}
 
     def step(
         self, actions: np.ndarray
     ) -> tuple[Obs, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Apply (N, 3) commands; finished envs are reset in the same step."""
-        obs, rewards, term, trunc, infos = self.sim.step(
-            _as_actions(actions, (self.num_envs, 3))
-        )
+        obs, rewards, term, trunc, infos = self.sim.step(_as_actions(actions, (self.num_envs, 3)))
         return (
             _to_numpy(obs, self._keys),
             rewards.numpy().copy(),
             term.numpy().copy(),
             trunc.numpy().copy(),
-            vector_infos(infos, self.num_envs),
+            vector_infos(infos, self.num_envs, self._keys),
         )
 
     def close_extras(self, **kwargs: Any) -> None:
