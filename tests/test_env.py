@@ -116,7 +116,8 @@ def test_sampled_tasks_are_valid_and_reachable(family):
         assert omap.distance(start[None, :2])[0] >= env.cfg.clearance
         assert omap.distance(goal[None, :2])[0] >= env.cfg.clearance
         # independent flood fill over cells the robot's centre can occupy
-        free = omap.sdf >= env.embodiment.footprint.inscribed_radius + 0.05
+        fp = env.embodiment.footprint
+        free = omap.sdf >= 0.5 * (fp.inscribed_radius + fp.circumscribed_radius) + 0.05
         rs, cs = omap.world_to_cell(start[:2])
         seed = np.zeros_like(free)
         seed[rs, cs] = True

@@ -133,9 +133,19 @@ def footprint_collides(
     return np.asarray(omap.is_occupied(np.stack([wx, wy], axis=-1)).any(axis=-1))
 
 
+def traversal_radius(embodiment: Embodiment, margin: float = 0.05) -> float:
+    """Clearance the robot's centre needs to move and turn: mean of in/circumscribed radii.
+
+    For a circle this is its radius; a box robot needs more than its half width to turn
+    in a corridor, but not its full half diagonal when it drives straight.
+    """
+    fp = embodiment.footprint
+    return 0.5 * (fp.inscribed_radius + fp.circumscribed_radius) + margin
+
+
 def traversable(omap: OccupancyMap, embodiment: Embodiment, margin: float = 0.05) -> np.ndarray:
-    """Cells where the robot's centre may go: SDF >= inscribed radius + margin."""
-    return omap.sdf >= embodiment.footprint.inscribed_radius + margin
+    """Cells where the robot's centre may go: SDF >= ``traversal_radius``."""
+    return omap.sdf >= traversal_radius(embodiment, margin)
 
 
 def connected_components(free: np.ndarray) -> np.ndarray:

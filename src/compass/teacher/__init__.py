@@ -1,0 +1,1 @@
+"""Classical mobility stack with privileged map access: A* planner + path follower."""
