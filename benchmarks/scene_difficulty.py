@@ -23,7 +23,11 @@ from compass.sim.scenes import EVAL_FAMILIES
 def blocked_fraction(family: str, embodiment: str, tasks: int, pool: int, seed: int) -> float:
     """Fraction of ``tasks`` sampled start/goal pairs whose straight route is blocked."""
     n = 100
-    env = NavVecEnv(SimCfg(num_envs=n, scene=family, embodiment=embodiment, pool_size=pool, render=False, seed=seed))
+    env = NavVecEnv(
+        SimCfg(
+            num_envs=n, scene=family, embodiment=embodiment, pool_size=pool, render=False, seed=seed
+        )
+    )
     free = [traversable(inst.omap, env.embodiment) for inst in env.instances]
     blocked = 0
     for _ in range(max(1, tasks // n)):
@@ -47,7 +51,16 @@ def main() -> None:
     for family in args.families.split(","):
         for emb in args.embodiments.split(","):
             frac = blocked_fraction(family, emb, args.tasks, args.pool, args.seed)
-            print(json.dumps({"scene": family, "embodiment": emb, "tasks": args.tasks, "blocked_fraction": round(frac, 4)}))
+            print(
+                json.dumps(
+                    {
+                        "scene": family,
+                        "embodiment": emb,
+                        "tasks": args.tasks,
+                        "blocked_fraction": round(frac, 4),
+                    }
+                )
+            )
 
 
 if __name__ == "__main__":

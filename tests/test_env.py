@@ -3,11 +3,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import make_env, write_scene
 
-from compass.sim.env import NavVecEnv, SimCfg
 from compass.sim.camera import CameraCfg
+from compass.sim.env import NavVecEnv, SimCfg
 from compass.sim.scenes import EVAL_FAMILIES
+from conftest import make_env, write_scene
 
 
 def _rollout(env: NavVecEnv, steps: int, seed: int):

@@ -67,7 +67,8 @@ def shade_kernel(
     for k in prange(tri.shape[0]):
         e = k // pixels_per_env
         t = tri[k]
-        if t < 0:
+        sky = t < 0
+        if sky:
             t = miss
         d = dist[k]
         dep = min(max(d, _NEAR), _FAR)
@@ -86,7 +87,7 @@ def shade_kernel(
             + tri_normal[t, 1] * light_dir[e, 1]
             + tri_normal[t, 2] * light_dir[e, 2]
         )
-        shade = ambient[e] + light[e] * max(lam, 0.0)
+        shade = 1.0 if sky else ambient[e] + light[e] * max(lam, 0.0)
         haze = (dep / _FAR) ** 2 * 0.35
         scale = texture * shade * (1.0 - haze)
         for a in range(3):

@@ -80,7 +80,7 @@ class Appearance:
             light_dir=light_dir.astype(np.float32),
             light=rng.uniform(0.45, 0.8, n).astype(np.float32),
             ambient=rng.uniform(0.3, 0.5, n).astype(np.float32),
-            tint=rng.uniform(0.8, 1.2, (n, NUM_CLASSES, 3)).astype(np.float32),
+            tint=rng.uniform(0.9, 1.1, (n, NUM_CLASSES, 3)).astype(np.float32),
             tex_freq=rng.uniform(0.5, 2.5, (n, NUM_CLASSES)).astype(np.float32),
             tex_contrast=rng.uniform(0.03, 0.15, (n, NUM_CLASSES)).astype(np.float32),
             tex_phase=rng.uniform(0, 2 * np.pi, (n, NUM_CLASSES, 2)).astype(np.float32),
@@ -201,6 +201,7 @@ class Shader:
         texture = 1.0 + appearance.tex_contrast.reshape(-1)[key] * pattern
         lambert = np.maximum(np.einsum("ij,ij->i", normal, appearance.light_dir[env_index]), 0.0)
         shade = appearance.ambient[env_index] + appearance.light[env_index] * lambert
+        shade[hits.triangle < 0] = 1.0  # sky: unlit
         haze = (depth * np.float32(1.0 / FAR)) ** 2 * np.float32(0.35)
         color = self.tri_color[tri] * appearance.tint.reshape(-1, 3)[key]
         color *= (texture * shade * (1.0 - haze))[:, None]

@@ -113,7 +113,9 @@ def astar_kernel(cell_cost: np.ndarray, start: int, goal: int) -> np.ndarray:  #
     return path
 
 
-def cost_map(omap: OccupancyMap, inflation: float, comfort: float = 0.6, weight: float = 4.0) -> np.ndarray:
+def cost_map(
+    omap: OccupancyMap, inflation: float, comfort: float = 0.6, weight: float = 4.0
+) -> np.ndarray:
     """Cell costs: inf where the SDF is below ``inflation``, rising towards obstacles.
 
     Cells closer than ``inflation + comfort`` to an obstacle cost up to ``1 + weight``.
@@ -135,8 +137,8 @@ def plan_path(
     h, w = cost.shape
     cells = []
     for xy in (start_xy, goal_xy):
-        r, c = omap.world_to_cell(np.asarray(xy, dtype=np.float64))
-        r, c = int(np.clip(r, 0, h - 1)), int(np.clip(c, 0, w - 1))
+        rows, cols = omap.world_to_cell(np.asarray(xy, dtype=np.float64))
+        r, c = int(np.clip(rows, 0, h - 1)), int(np.clip(cols, 0, w - 1))
         if not np.isfinite(cost[r, c]):
             rad = int(np.ceil(0.5 / omap.resolution))
             r0, c0 = max(0, r - rad), max(0, c - rad)
@@ -145,7 +147,8 @@ def plan_path(
             if free.size == 0:
                 return None
             d = np.hypot(free[:, 0] + r0 - r, free[:, 1] + c0 - c)
-            r, c = (free[np.argmin(d)] + [r0, c0]).tolist()
+            best = free[int(np.argmin(d))]
+            r, c = int(best[0]) + r0, int(best[1]) + c0
         cells.append(r * w + c)
     flat = astar_kernel(cost, cells[0], cells[1])
     if flat.size == 0:

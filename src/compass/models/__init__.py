@@ -1,0 +1,1 @@
+"""Neural networks: world model + base policy, residual actor-critic, generalist."""
