@@ -24,9 +24,7 @@ def blocked_fraction(family: str, embodiment: str, tasks: int, pool: int, seed: 
     """Fraction of ``tasks`` sampled start/goal pairs whose straight route is blocked."""
     n = 100
     env = NavVecEnv(
-        SimCfg(
-            num_envs=n, scene=family, embodiment=embodiment, pool_size=pool, render=False, seed=seed
-        )
+        SimCfg(num_envs=n, scene=family, embodiment=embodiment, pool_size=pool, render=False, seed=seed)
     )
     free = [traversable(inst.omap, env.embodiment) for inst in env.instances]
     blocked = 0

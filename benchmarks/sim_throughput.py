@@ -19,9 +19,7 @@ from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv, SimCfg
 
 
-def measure(
-    num_envs: int, seconds: float, scene: str, height: int, width: int, embodiment: str
-) -> dict:
+def measure(num_envs: int, seconds: float, scene: str, height: int, width: int, embodiment: str) -> dict:
     """Step ``num_envs`` envs with a forward-driving policy for about ``seconds``."""
     cfg = SimCfg(
         num_envs=num_envs,
@@ -39,9 +37,9 @@ def measure(
     env.timing.update(ray_s=0.0, render_s=0.0, step_s=0.0)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds or steps < 3:
-        actions = torch.rand(num_envs, 3, generator=g) * torch.tensor(
-            [1.2, 0.2, 1.0]
-        ) - torch.tensor([0.2, 0.1, 0.5])
+        actions = torch.rand(num_envs, 3, generator=g) * torch.tensor([1.2, 0.2, 1.0]) - torch.tensor(
+            [0.2, 0.1, 0.5]
+        )
         env.step(actions)
         steps += 1
     elapsed = time.perf_counter() - t0
@@ -71,9 +69,7 @@ def main() -> None:
     torch.set_num_threads(os.cpu_count() or 1)
     for n in (int(x) for x in args.envs.split(",")):
         print(
-            json.dumps(
-                measure(n, args.seconds, args.scene, args.height, args.width, args.embodiment)
-            ),
+            json.dumps(measure(n, args.seconds, args.scene, args.height, args.width, args.embodiment)),
             flush=True,
         )
 

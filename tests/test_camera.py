@@ -19,9 +19,7 @@ def _wall_scene(tmp_path, cls="wall", x=6.0):
 
 def test_wall_at_known_distance_gives_that_depth(tmp_path):
     env = make_env(_wall_scene(tmp_path), camera=CameraCfg(height=32, width=48))
-    obs = env.place(
-        [0], torch.tensor([[1.0, 6.0, 0.0]]), torch.tensor([[3.0, 6.0, 0.0]]), instance=0
-    )
+    obs = env.place([0], torch.tensor([[1.0, 6.0, 0.0]]), torch.tensor([[3.0, 6.0, 0.0]]), instance=0)
     depth = obs["depth"][0].numpy()
     # camera 0.10 m ahead of the base; the wall's face is at x = 5.9
     expected = 5.9 - (1.0 + env.embodiment.camera.forward)
@@ -42,14 +40,10 @@ def test_wall_at_known_distance_gives_that_depth(tmp_path):
 
 def test_box_of_known_class_gives_that_label(tmp_path):
     env = make_env(_wall_scene(tmp_path, cls="person_cart", x=4.0))
-    obs = env.place(
-        [0], torch.tensor([[1.0, 6.0, 0.0]]), torch.tensor([[2.5, 6.0, 0.0]]), instance=0
-    )
+    obs = env.place([0], torch.tensor([[1.0, 6.0, 0.0]]), torch.tensor([[2.5, 6.0, 0.0]]), instance=0)
     assert obs["semantics"][0, 8, 12] == SemanticClass.PERSON_CART
     # turning 180 degrees looks at the enclosing wall instead
-    obs = env.place(
-        [0], torch.tensor([[1.0, 6.0, math.pi]]), torch.tensor([[2.5, 6.0, 0.0]]), instance=0
-    )
+    obs = env.place([0], torch.tensor([[1.0, 6.0, math.pi]]), torch.tensor([[2.5, 6.0, 0.0]]), instance=0)
     assert obs["semantics"][0, 8, 12] == SemanticClass.WALL
     assert abs(float(obs["depth"][0, 8, 12]) - (1.0 - 0.1)) < 0.05
 
@@ -60,9 +54,7 @@ def test_image_types_and_ranges(open_scene):
     assert obs["rgb"].dtype == torch.uint8 and obs["rgb"].shape == (2, 16, 24, 3)
     assert obs["depth"].dtype == torch.float32
     assert float(obs["depth"].min()) >= 0.1 and float(obs["depth"].max()) <= 20.0
-    assert obs["semantics"].dtype == torch.uint8 and int(obs["semantics"].max()) < len(
-        SemanticClass
-    )
+    assert obs["semantics"].dtype == torch.uint8 and int(obs["semantics"].max()) < len(SemanticClass)
 
 
 def test_compiled_kernels_match_numpy_reference(tmp_path):

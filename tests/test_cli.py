@@ -45,10 +45,7 @@ def _only_error_line(capsys: pytest.CaptureFixture[str]) -> str:
 # ------------------------------------------------------------------------ command line
 def test_view_writes_png(tmp_path: Path) -> None:
     out = tmp_path / "deep" / "folder" / "view.png"
-    assert (
-        main(["sim", "view", "--scene", "office", "--embodiment", "h1", "--out", str(out), *SMALL])
-        == 0
-    )
+    assert main(["sim", "view", "--scene", "office", "--embodiment", "h1", "--out", str(out), *SMALL]) == 0
     image = iio.imread(out)
     assert image.ndim == 3 and image.shape[2] in (3, 4)
     assert image.shape[0] > 300 and image.shape[1] > 500
@@ -98,9 +95,7 @@ def test_bad_suffix_is_one_error_line(
     assert list(tmp_path.iterdir()) == []
 
 
-def test_bad_camera_size_is_one_error_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_bad_camera_size_is_one_error_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "view.png"
     assert main(["sim", "view", "--height", "2", "--out", str(out)]) == 2
     assert "camera" in _only_error_line(capsys)
@@ -114,12 +109,9 @@ def test_usage_errors_return_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert "clever" in _only_error_line(capsys)
 
 
-def test_pipeline_says_stages_are_not_yet_available(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["pipeline", "--preset", "quick"]) == 0
-    out = capsys.readouterr().out
-    assert "not yet available" in out
-    assert "compass sim view" in out
-    assert len(out.splitlines()) > 2
+def test_pipeline_rejects_unknown_stage(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--force", "nope"]) == 2
+    assert "unknown stage 'nope'" in _only_error_line(capsys)
 
 
 def test_version(capsys: pytest.CaptureFixture[str]) -> None:
@@ -129,9 +121,7 @@ def test_version(capsys: pytest.CaptureFixture[str]) -> None:
 
 # ------------------------------------------------------------------------ policies
 def test_scripted_policy_reaches_goal_in_open_scene(open_scene: str) -> None:
-    env = NavVecEnv(
-        SimCfg(num_envs=1, pool_size=1, scene=open_scene, embodiment="carter", render=False)
-    )
+    env = NavVecEnv(SimCfg(num_envs=1, pool_size=1, scene=open_scene, embodiment="carter", render=False))
     obs, _ = env.reset()
     reached = False
     for _ in range(150):
@@ -146,9 +136,7 @@ def test_scripted_policy_reaches_goal_in_open_scene(open_scene: str) -> None:
 
 @pytest.mark.parametrize("embodiment", ["h1", "spot"])
 def test_scripted_policy_does_not_make_legged_robots_fall(open_scene: str, embodiment: str) -> None:
-    env = NavVecEnv(
-        SimCfg(num_envs=8, pool_size=1, scene=open_scene, embodiment=embodiment, render=False)
-    )
+    env = NavVecEnv(SimCfg(num_envs=8, pool_size=1, scene=open_scene, embodiment=embodiment, render=False))
     obs, _ = env.reset()
     successes = 0
     for _ in range(120):
@@ -159,9 +147,7 @@ def test_scripted_policy_does_not_make_legged_robots_fall(open_scene: str, embod
 
 
 def test_policies_respect_limits(open_scene: str) -> None:
-    env = NavVecEnv(
-        SimCfg(num_envs=4, pool_size=1, scene=open_scene, embodiment="g1", render=False)
-    )
+    env = NavVecEnv(SimCfg(num_envs=4, pool_size=1, scene=open_scene, embodiment="g1", render=False))
     lim = env.embodiment.limits
     low = torch.tensor([lim.vx_min, -lim.vy_max, -lim.wz_max])
     high = torch.tensor([lim.vx_max, lim.vy_max, lim.wz_max])

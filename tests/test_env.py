@@ -101,9 +101,7 @@ def test_fall_terminates_humanoid(open_scene):
 
 @pytest.mark.parametrize("family", EVAL_FAMILIES)
 def test_sampled_tasks_are_valid_and_reachable(family):
-    env = NavVecEnv(
-        SimCfg(num_envs=16, scene=family, pool_size=2, embodiment="h1", render=False, seed=3)
-    )
+    env = NavVecEnv(SimCfg(num_envs=16, scene=family, pool_size=2, embodiment="h1", render=False, seed=3))
     env.reset()
     from scipy import ndimage
 
@@ -128,9 +126,7 @@ def test_sampled_tasks_are_valid_and_reachable(family):
 
 def test_goal_never_in_a_sealed_room(tmp_path):
     # a wall with no door splits the room; every goal must be on the start's side
-    path = write_scene(
-        tmp_path / "split.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 12.0, 2.0]}]
-    )
+    path = write_scene(tmp_path / "split.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 12.0, 2.0]}])
     env = make_env(path, n=32, render=False)
     env.reset()
     side = (env.pose[:, 0] > 6.0) == (env.goal[:, 0] > 6.0)
@@ -139,9 +135,7 @@ def test_goal_never_in_a_sealed_room(tmp_path):
 
 def test_route_observation(open_scene):
     env = make_env(open_scene, render=False)
-    obs = env.place(
-        [0], torch.tensor([[2.0, 2.0, np.pi / 2]]), torch.tensor([[2.0, 5.5, 0.0]]), instance=0
-    )
+    obs = env.place([0], torch.tensor([[2.0, 2.0, np.pi / 2]]), torch.tensor([[2.0, 5.5, 0.0]]), instance=0)
     route, mask = obs["route"][0], obs["route_mask"][0]
     assert mask.tolist() == [True] * 4 + [False] * 6
     # goal straight ahead (robot faces +y): segments along the robot's x axis

@@ -101,9 +101,7 @@ def test_seeded_reset_is_reproducible_after_other_seeds() -> None:
     env.close()
 
 
-@pytest.mark.parametrize(
-    "action", [np.zeros(2), np.zeros((1, 3)), np.array([0.0, np.nan, 0.0]), "fast"]
-)
+@pytest.mark.parametrize("action", [np.zeros(2), np.zeros((1, 3)), np.array([0.0, np.nan, 0.0]), "fast"])
 def test_bad_action_raises(action: object) -> None:
     env = make("g1")
     env.reset(seed=0)
@@ -159,9 +157,7 @@ def test_vector_carter_collides_and_autoresets() -> None:
     envs.reset(seed=0)
     seen = np.zeros(4, bool)
     for _ in range(300):
-        _, _, terminated, truncated, infos = envs.step(
-            np.tile(envs.single_action_space.high, (4, 1))
-        )
+        _, _, terminated, truncated, infos = envs.step(np.tile(envs.single_action_space.high, (4, 1)))
         done = terminated | truncated
         if done.any():
             assert np.array_equal(infos["_final_pose"], done)

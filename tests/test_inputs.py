@@ -31,9 +31,7 @@ def test_user_robot_yaml_loads_like_builtins(tmp_path):
     path.write_text(yaml.safe_dump(ROBOT))
     bot = get_embodiment(str(path))
     assert bot.name == "my_bot" and bot.locomotion.lag_tau == 0.0
-    env = NavVecEnv(
-        SimCfg(num_envs=1, embodiment=str(path), scene="office", pool_size=1, render=False)
-    )
+    env = NavVecEnv(SimCfg(num_envs=1, embodiment=str(path), scene="office", pool_size=1, render=False))
     env.reset()
     assert env.embodiment == bot
 

@@ -1,4 +1,4 @@
-"""The ``compass`` command line: simulator pictures and videos, and the pipeline entry point.
+"""The ``compass`` command line: simulator pictures, demonstrations, training, evaluation.
 
 Strings become objects here and nowhere else. Configuration and value errors end as one
 line ``compass: error: <message>`` on stderr with exit status 2, and no output file.
@@ -28,9 +28,6 @@ from compass.sim.viz import (
     save_png,
     scripted_policy,
 )
-
-PIPELINE_STAGES = ("demos", "IL", "residual RL", "distill", "benchmark")
-"""The learning stages of COMPASS, in order."""
 
 
 class _UsageError(Exception):
@@ -86,9 +83,7 @@ def cmd_sim_video(args: argparse.Namespace) -> int:
     env = _make_env(args)
     policy: Policy = scripted_policy
     if args.policy == "random":
-        policy = functools.partial(
-            random_policy, generator=torch.Generator().manual_seed(args.seed)
-        )
+        policy = functools.partial(random_policy, generator=torch.Generator().manual_seed(args.seed))
     try:
         record_video(env, policy, args.steps, out, fps=args.fps)
     finally:
@@ -98,17 +93,84 @@ def cmd_sim_video(args: argparse.Namespace) -> int:
 
 
 def cmd_pipeline(args: argparse.Namespace) -> int:
-    """``compass pipeline``: say what exists; the learning stages are not implemented yet."""
-    print(
-        f"compass pipeline (preset: {args.preset})\n"
-        "The simulator is available: batched navigation envs (compass.sim.env.NavVecEnv)\n"
-        "with RGB, depth and semantic cameras, five embodiments and six scene families.\n"
-        f"The learning stages ({' -> '.join(PIPELINE_STAGES)}) are not yet available.\n"
-        "To look at the simulator now, try:\n"
-        "  compass sim view --scene office --embodiment h1 --out view.png\n"
-        "  compass sim video --scene warehouse_multi_rack --embodiment carter "
-        "--policy scripted --out run.mp4"
+    """``compass pipeline``: run the stages of the workflow that exist, with checkpoints."""
+    from compass.pipeline import run_pipeline
+    from compass.presets import get_preset
+
+    cfg = get_preset(args.preset)
+    run_pipeline(cfg, Path(args.root) / cfg.name if args.root else Path("runs") / cfg.name, force=args.force)
+    return 0
+
+
+def cmd_demos_record(args: argparse.Namespace) -> int:
+    """``compass demos record``: teacher demonstrations to HDF5 (resumable)."""
+    from tqdm import tqdm
+
+    from compass.data.demos import RecordCfg, record_demos
+
+    out = Path(args.out)
+    _check_suffix(out, (".h5", ".hdf5"), "a demonstration file")
+    cfg = RecordCfg(
+        episodes=args.episodes,
+        scene=args.scene,
+        embodiment=args.embodiment,
+        num_envs=args.num_envs,
+        pool_size=args.pool_size,
+        camera_height=args.height,
+        camera_width=args.width,
+        seed=args.seed,
     )
+    if args.force and out.exists():
+        out.unlink()
+    bar = tqdm(total=cfg.episodes, desc="demos", unit="ep")
+
+    def progress(done: int, total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    record_demos(cfg, out, progress=progress)
+    bar.close()
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_train_il(args: argparse.Namespace) -> int:
+    """``compass train il``: train (or resume) the base policy on demonstrations."""
+    import dataclasses
+
+    from compass.presets import get_preset
+
+    cfg = get_preset(args.preset).il
+    if args.steps is not None:
+        cfg = dataclasses.replace(cfg, steps=args.steps)
+    from compass.train.il import train_il
+
+    run = train_il(args.data, args.out, cfg)
+    print(f"trained base policy in {run} (TensorBoard: tensorboard --logdir {run / 'tb'})")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """``compass eval``: closed-loop SR / WTT per scene family, JSON result file."""
+    from compass.eval.evaluate import evaluate, format_table
+    from compass.eval.policies import policy_factory
+
+    name, factory = policy_factory(args.policy)
+    scenes = [s for s in args.scenes.split(",") if s]
+    out = Path(args.out) if args.out else None
+    report = evaluate(
+        factory,
+        name,
+        args.embodiment,
+        scenes,
+        args.trials,
+        out=out,
+        num_envs=args.num_envs,
+        seed=args.seed,
+    )
+    print(format_table(report))
+    if out is not None:
+        print(f"wrote {out}")
     return 0
 
 
@@ -140,9 +202,45 @@ def build_parser() -> argparse.ArgumentParser:
     video.add_argument("--out", required=True, help="output .mp4 or .gif path")
     video.set_defaults(handler=cmd_sim_video)
 
-    pipeline = commands.add_parser("pipeline", help="run the COMPASS learning stages")
-    pipeline.add_argument("--preset", choices=("quick", "standard", "paper"), default="quick")
+    pipeline = commands.add_parser("pipeline", help="run the COMPASS workflow with stage checkpoints")
+    pipeline.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
+    pipeline.add_argument("--root", default=None, help="output folder (default runs/<preset>)")
+    pipeline.add_argument("--force", default=None, help="redo this stage and the ones after it")
     pipeline.set_defaults(handler=cmd_pipeline)
+
+    demos = commands.add_parser("demos", help="teacher demonstrations")
+    demos_commands = demos.add_subparsers(dest="demos_command", required=True, metavar="DEMOS_COMMAND")
+    record = demos_commands.add_parser("record", help="record teacher demonstrations to HDF5")
+    record.add_argument("--episodes", type=int, default=200)
+    record.add_argument("--out", required=True, help="output .h5 path (an existing one is resumed)")
+    record.add_argument("--scene", default="training_mix")
+    record.add_argument("--embodiment", default="carter")
+    record.add_argument("--num-envs", type=int, default=16)
+    record.add_argument("--pool-size", type=int, default=8)
+    record.add_argument("--height", type=int, default=64)
+    record.add_argument("--width", type=int, default=96)
+    record.add_argument("--seed", type=int, default=0)
+    record.add_argument("--force", action="store_true", help="start over instead of resuming")
+    record.set_defaults(handler=cmd_demos_record)
+
+    train = commands.add_parser("train", help="train a stage")
+    train_commands = train.add_subparsers(dest="train_command", required=True, metavar="TRAIN_COMMAND")
+    il = train_commands.add_parser("il", help="stage 1: world model + base policy from demonstrations")
+    il.add_argument("--data", required=True, help="demonstrations .h5")
+    il.add_argument("--out", required=True, help="run folder (resumed if it has checkpoints)")
+    il.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
+    il.add_argument("--steps", type=int, default=None, help="override the preset's step count")
+    il.set_defaults(handler=cmd_train_il)
+
+    ev = commands.add_parser("eval", help="closed-loop SR / WTT of a policy")
+    ev.add_argument("--policy", required=True, help="a run folder, or 'teacher'")
+    ev.add_argument("--embodiment", default="carter")
+    ev.add_argument("--scenes", default="warehouse_single_rack,warehouse_multi_rack,office,combined")
+    ev.add_argument("--trials", type=int, default=128)
+    ev.add_argument("--num-envs", type=int, default=16)
+    ev.add_argument("--seed", type=int, default=1000)
+    ev.add_argument("--out", default=None, help="write the JSON result file here")
+    ev.set_defaults(handler=cmd_eval)
     return parser
 
 
@@ -164,6 +262,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.handler(args))
     except (ConfigError, ValueError) as err:
         return _fail(str(err))
+    except KeyboardInterrupt:
+        return _fail("interrupted (rerun the same command to resume)")
 
 
 if __name__ == "__main__":

@@ -43,7 +43,7 @@ class WorldModelCfg:
     """Command head output scale: tanh * scale = (vx m/s, vy m/s, wz rad/s)."""
     path_scale: float = 3.0
     speed_scale: float = 1.5
-    decoder_channels: int = 48
+    decoder_channels: int = 32
 
     def __post_init__(self) -> None:
         if self.image_height % 16 or self.image_width % 16:
@@ -114,9 +114,7 @@ class RouteEncoder(nn.Module):
         d = 4
         for _ in range(cfg.route_layers):
             self.layers.append(
-                nn.Sequential(
-                    nn.Linear(d, cfg.route_hidden), nn.LayerNorm(cfg.route_hidden), nn.ReLU()
-                )
+                nn.Sequential(nn.Linear(d, cfg.route_hidden), nn.LayerNorm(cfg.route_hidden), nn.ReLU())
             )
             d = 2 * cfg.route_hidden
         self.out_dim = d
@@ -136,7 +134,7 @@ class RouteEncoder(nn.Module):
 
 
 class SemanticDecoder(nn.Module):
-    """Latent -> (B, classes, H, W) logits with four upsampling stages."""
+    """Latent -> (B, classes, H, W) logits: three upsample+conv stages to H/2, then bilinear."""
 
     def __init__(self, cfg: WorldModelCfg):
         super().__init__()
@@ -145,16 +143,22 @@ class SemanticDecoder(nn.Module):
         self.fc = nn.Linear(cfg.latent_dim, c * 2 * self.h0 * self.w0)
         blocks: list[nn.Module] = []
         c_in = 2 * c
-        for c_out in (2 * c, c, c, c // 2):
-            blocks += [nn.ConvTranspose2d(c_in, c_out, 4, 2, 1), nn.GroupNorm(1, c_out), nn.SiLU()]
+        for c_out in (c, c, c // 2):
+            blocks += [
+                nn.Upsample(scale_factor=2, mode="nearest"),
+                nn.Conv2d(c_in, c_out, 3, 1, 1),
+                nn.GroupNorm(1, c_out),
+                nn.SiLU(),
+            ]
             c_in = c_out
         self.up = nn.Sequential(*blocks)
-        self.head = nn.Conv2d(c_in, NUM_CLASSES, 3, 1, 1)
+        self.head = nn.Conv2d(c_in, NUM_CLASSES, 1)
 
     def forward(self, latent: torch.Tensor) -> torch.Tensor:
         """(B, latent_dim) -> (B, classes, H, W) logits."""
         x = self.fc(latent).view(latent.shape[0], -1, self.h0, self.w0)
-        return self.head(self.up(x))
+        logits = self.head(self.up(x))
+        return F.interpolate(logits, scale_factor=2.0, mode="bilinear", align_corners=False)
 
 
 def _gaussian_head(d_in: int, d_out: int) -> nn.Sequential:
@@ -188,9 +192,7 @@ class BaseNavigator(nn.Module):
         self.gru = nn.GRUCell(cfg.deter_dim, cfg.deter_dim)
         self.prior_head = _gaussian_head(cfg.deter_dim, cfg.stoch_dim)
         obs_dim = cfg.embed_dim + cfg.speed_dim
-        self.post_head = _gaussian_head(
-            cfg.deter_dim + obs_dim + cfg.action_embed_dim, cfg.stoch_dim
-        )
+        self.post_head = _gaussian_head(cfg.deter_dim + obs_dim + cfg.action_embed_dim, cfg.stoch_dim)
         self.semantic_decoder = SemanticDecoder(cfg)
         self.route_encoder = RouteEncoder(cfg)
         self.latent_token = nn.Linear(cfg.latent_dim, cfg.policy_dim)
@@ -210,9 +212,7 @@ class BaseNavigator(nn.Module):
 
     def initial_state(self, batch: int) -> WorldState:
         """Zero recurrent state."""
-        return WorldState(
-            torch.zeros(batch, self.cfg.deter_dim), torch.zeros(batch, self.cfg.stoch_dim)
-        )
+        return WorldState(torch.zeros(batch, self.cfg.deter_dim), torch.zeros(batch, self.cfg.stoch_dim))
 
     def transition(
         self, state: WorldState, prev_action: torch.Tensor
@@ -251,9 +251,7 @@ class BaseNavigator(nn.Module):
     ) -> StepOutput:
         """One control step: observe, update the state, act. ``sample`` draws z (training)."""
         h, prior_mean, prior_std = self.transition(state, prev_action)
-        embed = torch.cat(
-            [self.image_encoder(rgb), self.speed_encoder(speed / self.cfg.speed_scale)], -1
-        )
+        embed = torch.cat([self.image_encoder(rgb), self.speed_encoder(speed / self.cfg.speed_scale)], -1)
         post_in = torch.cat([h, embed, self.post_action(prev_action)], -1)
         post_mean, post_std = _split_std(self.post_head(post_in))
         z = post_mean + post_std * torch.randn_like(post_std) if sample else post_mean

@@ -33,9 +33,7 @@ def world_rays_kernel(
         for a in range(3):
             origins[k, a] = position[e, a]
             dirs[k, a] = (
-                rot[e, a, 0] * cam_rays[j, 0]
-                + rot[e, a, 1] * cam_rays[j, 1]
-                + rot[e, a, 2] * cam_rays[j, 2]
+                rot[e, a, 0] * cam_rays[j, 0] + rot[e, a, 1] * cam_rays[j, 1] + rot[e, a, 2] * cam_rays[j, 2]
             )
 
 

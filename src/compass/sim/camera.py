@@ -146,9 +146,7 @@ class Shader:
         # one extra row at the end for "no hit"
         self.tri_normal = np.concatenate([world.normals, [[0.0, 0.0, -1.0]]]).astype(np.float32)
         tri_box = np.repeat(np.arange(world.box_class.shape[0]), 12)
-        self.tri_class = np.concatenate([world.box_class[tri_box], [SemanticClass.OTHER]]).astype(
-            np.uint8
-        )
+        self.tri_class = np.concatenate([world.box_class[tri_box], [SemanticClass.OTHER]]).astype(np.uint8)
         self.tri_color = np.concatenate([world.box_color[tri_box], [sky]]).astype(np.float32)
         axis = np.argmax(np.abs(self.tri_normal), axis=1)
         self.tri_uv_axes = np.array([[1, 2], [0, 2], [0, 1]], dtype=np.int64)[axis]  # (T+1, 2)

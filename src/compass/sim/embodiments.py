@@ -51,11 +51,7 @@ class Footprint:
 
     def sample_points(self, spacing: float) -> np.ndarray:
         """Points (P, 2) covering the footprint in the body frame, at most ``spacing`` apart."""
-        half = (
-            (self.radius, self.radius)
-            if self.shape == "circle"
-            else (0.5 * self.length, 0.5 * self.width)
-        )
+        half = (self.radius, self.radius) if self.shape == "circle" else (0.5 * self.length, 0.5 * self.width)
         nx = max(2, math.ceil(2 * half[0] / spacing) + 1)
         ny = max(2, math.ceil(2 * half[1] / spacing) + 1)
         xs, ys = np.meshgrid(np.linspace(-half[0], half[0], nx), np.linspace(-half[1], half[1], ny))
@@ -137,9 +133,7 @@ class LocomotionParams:
 
     def __post_init__(self) -> None:
         if self.lag_tau < 0 or self.command_delay_steps < 0 or self.tracking_noise < 0:
-            raise ValueError(
-                "locomotion: lag_tau, command_delay_steps, tracking_noise must be >= 0"
-            )
+            raise ValueError("locomotion: lag_tau, command_delay_steps, tracking_noise must be >= 0")
         if self.accel_limit <= 0 or self.ang_accel_limit <= 0:
             raise ValueError("locomotion: acceleration limits must be > 0")
 
@@ -197,10 +191,6 @@ def get_embodiment(name_or_path: str | Path) -> Embodiment:
         return load_embodiment(text)
     names = builtin_embodiments()
     if text not in names:
-        raise ConfigError(
-            f"unknown embodiment '{text}' (built-in: {', '.join(names)}; or a YAML path)"
-        )
-    with resources.as_file(
-        resources.files("compass.sim").joinpath(_ROBOT_DIR, f"{text}.yaml")
-    ) as p:
+        raise ConfigError(f"unknown embodiment '{text}' (built-in: {', '.join(names)}; or a YAML path)")
+    with resources.as_file(resources.files("compass.sim").joinpath(_ROBOT_DIR, f"{text}.yaml")) as p:
         return load_embodiment(p)

@@ -102,9 +102,7 @@ class SimCfg:
             raise ValueError("need 0 < goal_min_distance <= goal_max_distance")
         unknown = sorted(set(self.reward_weights) - set(REWARD_TERMS))
         if unknown:
-            raise ValueError(
-                f"unknown reward term '{unknown[0]}' (known: {', '.join(REWARD_TERMS)})"
-            )
+            raise ValueError(f"unknown reward term '{unknown[0]}' (known: {', '.join(REWARD_TERMS)})")
 
 
 @dataclass
@@ -161,8 +159,7 @@ class NavVecEnv:
         for i, inst in enumerate(self.instances):
             if inst.valid_cells.size == 0:
                 raise ConfigError(
-                    f"scene instance {i} of '{self.cfg.scene}' has no free space"
-                    f" for {self.embodiment.name}"
+                    f"scene instance {i} of '{self.cfg.scene}' has no free space for {self.embodiment.name}"
                 )
         if self.engine is not None:
             self.engine.close()
@@ -178,13 +175,9 @@ class NavVecEnv:
         w = max(i.omap.shape[1] for i in self.instances)
         occ = torch.ones(len(self.instances), h, w, dtype=torch.bool)
         for k, inst in enumerate(self.instances):
-            occ[k, : inst.omap.shape[0], : inst.omap.shape[1]] = torch.from_numpy(
-                inst.omap.occupied
-            )
+            occ[k, : inst.omap.shape[0], : inst.omap.shape[1]] = torch.from_numpy(inst.omap.occupied)
         self._occ = occ
-        self._occ_origin = torch.tensor(
-            [i.omap.origin for i in self.instances], dtype=torch.float32
-        )
+        self._occ_origin = torch.tensor([i.omap.origin for i in self.instances], dtype=torch.float32)
         self._occ_shape = torch.tensor([i.omap.shape for i in self.instances])
         self._footprint = torch.from_numpy(
             self.embodiment.footprint.sample_points(self.cfg.occupancy_resolution)
@@ -214,9 +207,7 @@ class NavVecEnv:
                 goal = omap.cell_to_world(gr[k], gc[k])
                 yaws = self.rng.uniform(-np.pi, np.pi, 2)
                 return np.array([*start, yaws[0]]), np.array([*goal, yaws[1]])
-        raise RuntimeError(
-            f"could not sample a reachable task in instance {inst_id} of '{cfg.scene}'"
-        )
+        raise RuntimeError(f"could not sample a reachable task in instance {inst_id} of '{cfg.scene}'")
 
     def _reset_envs(self, env_ids: torch.Tensor) -> None:
         if env_ids.numel() == 0:
@@ -234,9 +225,7 @@ class NavVecEnv:
         self.episode_return[env_ids] = 0.0
         for v in self.term_sums.values():
             v[env_ids] = 0.0
-        self.distance[env_ids] = torch.linalg.norm(
-            self.goal[env_ids, :2] - self.pose[env_ids, :2], dim=1
-        )
+        self.distance[env_ids] = torch.linalg.norm(self.goal[env_ids, :2] - self.pose[env_ids, :2], dim=1)
         self.appearance.assign(np.asarray(ids), Appearance.sample(self.rng, len(ids)))
 
     def reset(self, seed: int | None = None) -> tuple[dict[str, torch.Tensor], dict]:
@@ -287,17 +276,14 @@ class NavVecEnv:
         shape = self._occ_shape[instance]
         inside = (row >= 0) & (row < shape[:, 0:1]) & (col >= 0) & (col < shape[:, 1:2])
         inst = instance[:, None].expand_as(row)
-        hit = self._occ[
-            inst, row.clamp(0, self._occ.shape[1] - 1), col.clamp(0, self._occ.shape[2] - 1)
-        ]
+        hit = self._occ[inst, row.clamp(0, self._occ.shape[1] - 1), col.clamp(0, self._occ.shape[2] - 1)]
         return (hit | ~inside).any(dim=1)
 
     def _validate_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
         a = torch.as_tensor(actions, dtype=torch.float32)
         if a.shape != (self.num_envs, 3):
             raise ValueError(
-                f"actions: expected shape ({self.num_envs}, 3) for (vx, vy, wz),"
-                f" got {tuple(a.shape)}"
+                f"actions: expected shape ({self.num_envs}, 3) for (vx, vy, wz), got {tuple(a.shape)}"
             )
         if not torch.isfinite(a).all():
             bad = torch.nonzero(~torch.isfinite(a))[0].tolist()
@@ -381,9 +367,7 @@ class NavVecEnv:
         """Straight-line route in the robot frame: (K, S, 4) segments and (K, S) mask."""
         delta = goal[:, :2] - pose[:, :2]
         c, s = torch.cos(pose[:, 2]), torch.sin(pose[:, 2])
-        local = torch.stack(
-            [c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]], 1
-        )
+        local = torch.stack([c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]], 1)
         length = torch.linalg.norm(local, dim=1, keepdim=True)
         direction = local / length.clamp_min(1e-6)
         seg = self.cfg.segment_length
@@ -391,14 +375,10 @@ class NavVecEnv:
         a = torch.minimum(k * seg, length)
         b = torch.minimum((k + 1) * seg, length)
         mask = (k * seg) < length
-        route = torch.cat(
-            [direction[:, None] * a[..., None], direction[:, None] * b[..., None]], dim=2
-        )
+        route = torch.cat([direction[:, None] * a[..., None], direction[:, None] * b[..., None]], dim=2)
         return route * mask[..., None], mask
 
-    def camera_poses(
-        self, env_ids: torch.Tensor | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def camera_poses(self, env_ids: torch.Tensor | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World camera positions (K, 3), yaws (K,) and pitches (K,) including gait motion."""
         ids = slice(None) if env_ids is None else env_ids
         mount = self.embodiment.camera

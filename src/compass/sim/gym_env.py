@@ -267,9 +267,7 @@ class NavGymVectorEnv(VectorEnv[Obs, np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         return _to_numpy(self.sim.reset(seed)[0], self._keys), {}
 
-    def step(
-        self, actions: np.ndarray
-    ) -> tuple[Obs, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    def step(self, actions: np.ndarray) -> tuple[Obs, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Apply (N, 3) commands; finished envs are reset in the same step."""
         obs, rewards, term, trunc, infos = self.sim.step(_as_actions(actions, (self.num_envs, 3)))
         return (

@@ -27,9 +27,7 @@ from compass.sim.embodiments import Embodiment
 class LocomotionModel:
     """Batched velocity-response model of one embodiment for ``num_envs`` envs."""
 
-    def __init__(
-        self, embodiment: Embodiment, num_envs: int, dt: float, generator: torch.Generator
-    ):
+    def __init__(self, embodiment: Embodiment, num_envs: int, dt: float, generator: torch.Generator):
         self.embodiment = embodiment
         self.params = embodiment.locomotion
         self.num_envs = num_envs
@@ -92,9 +90,7 @@ class LocomotionModel:
             velocity = velocity + noise * scale
         self.velocity = velocity
         speed_frac = (velocity[:, 0].abs() + velocity[:, 1].abs()) / float(self.cmd_high[0])
-        self.phase = (
-            self.phase + 2 * math.pi * self.params.gait_frequency * self.dt * speed_frac.clamp(0, 1)
-        )
+        self.phase = self.phase + 2 * math.pi * self.params.gait_frequency * self.dt * speed_frac.clamp(0, 1)
         return velocity, fell
 
     def camera_offset(self) -> torch.Tensor:

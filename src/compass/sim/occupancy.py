@@ -154,9 +154,7 @@ def connected_components(free: np.ndarray) -> np.ndarray:
     return labels.astype(np.int32)
 
 
-def segment_blocked(
-    free: np.ndarray, omap: OccupancyMap, a: np.ndarray, b: np.ndarray
-) -> np.ndarray:
+def segment_blocked(free: np.ndarray, omap: OccupancyMap, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Whether straight segments a->b (N, 2) leave the ``free`` cells anywhere."""
     length = np.linalg.norm(b - a, axis=-1)
     n = max(2, int(np.ceil(length.max() / (0.5 * omap.resolution))) + 1)

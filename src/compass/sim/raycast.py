@@ -79,9 +79,7 @@ def build_world(scenes: list[Scene], spacing: float = 60.0) -> World:
     offsets = np.array(
         [((i % cols) * spacing, (i // cols) * spacing) for i in range(len(scenes))], np.float32
     )
-    tris = np.concatenate(
-        [box_triangles(s, tuple(o)) for s, o in zip(scenes, offsets, strict=True)]
-    )
+    tris = np.concatenate([box_triangles(s, tuple(o)) for s, o in zip(scenes, offsets, strict=True)])
     e1, e2 = tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]
     normals = np.cross(e1, e2)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12
@@ -90,9 +88,7 @@ def build_world(scenes: list[Scene], spacing: float = 60.0) -> World:
         normals=normals.astype(np.float32),
         box_class=np.concatenate([s.classes for s in scenes]),
         box_color=np.concatenate([s.colors for s in scenes]).astype(np.float32),
-        box_instance=np.concatenate(
-            [np.full(s.num_boxes, i, np.int32) for i, s in enumerate(scenes)]
-        ),
+        box_instance=np.concatenate([np.full(s.num_boxes, i, np.int32) for i, s in enumerate(scenes)]),
         offsets=offsets,
     )
 
@@ -131,9 +127,7 @@ class EmbreeRayEngine:
         from embreex import mesh_construction, rtcore_scene
 
         self._scene = rtcore_scene.EmbreeScene()
-        self._mesh = mesh_construction.TriangleMesh(
-            self._scene, np.ascontiguousarray(world.triangles)
-        )
+        self._mesh = mesh_construction.TriangleMesh(self._scene, np.ascontiguousarray(world.triangles))
         self.num_threads = num_threads or min(os.cpu_count() or 1, 8)
         self._pool = ThreadPoolExecutor(self.num_threads) if self.num_threads > 1 else None
 
@@ -152,9 +146,7 @@ class EmbreeRayEngine:
         bounds = np.linspace(0, n, self.num_threads + 1).astype(int)
         parts = list(
             self._pool.map(
-                lambda ab: self._cast_chunk(
-                    origins[ab[0] : ab[1]], directions[ab[0] : ab[1]], max_distance
-                ),
+                lambda ab: self._cast_chunk(origins[ab[0] : ab[1]], directions[ab[0] : ab[1]], max_distance),
                 zip(bounds[:-1], bounds[1:], strict=True),
             )
         )
@@ -173,9 +165,7 @@ RAY_BACKENDS: dict[str, Callable[..., RayEngine]] = {"embree": EmbreeRayEngine}
 """Ray engine constructors by name: ``(world, num_threads) -> RayEngine``."""
 
 
-def make_ray_engine(
-    world: World, backend: str = "embree", num_threads: int | None = None
-) -> RayEngine:
+def make_ray_engine(world: World, backend: str = "embree", num_threads: int | None = None) -> RayEngine:
     """Build the named ray backend over ``world``."""
     if backend not in RAY_BACKENDS:
         raise ConfigError(f"unknown ray backend '{backend}' (available: {', '.join(RAY_BACKENDS)})")

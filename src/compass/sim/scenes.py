@@ -244,9 +244,7 @@ def add_chair(b: SceneBuilder, x: float, y: float) -> None:
     """An office chair: seat block on a base, and a backrest."""
     yaw = float(b.rng.uniform(-np.pi, np.pi))
     b.box(x, y, 0, 0.5, 0.5, 0.48, C.FURNITURE, yaw=yaw)
-    b.box(
-        x + 0.22 * np.cos(yaw), y + 0.22 * np.sin(yaw), 0.48, 0.08, 0.45, 0.5, C.FURNITURE, yaw=yaw
-    )
+    b.box(x + 0.22 * np.cos(yaw), y + 0.22 * np.sin(yaw), 0.48, 0.08, 0.45, 0.5, C.FURNITURE, yaw=yaw)
 
 
 def add_cabinet(b: SceneBuilder, x: float, y: float) -> None:
@@ -308,15 +306,11 @@ def _multi_rack_area(b: SceneBuilder, area: tuple[float, float, float, float]) -
     scatter(b, int(rng.integers(12, 20)), area, add_clutter, margin=0.7)
 
 
-def _split_with_cross_aisles(
-    rng: np.random.Generator, y0: float, y1: float
-) -> list[tuple[float, float]]:
+def _split_with_cross_aisles(rng: np.random.Generator, y0: float, y1: float) -> list[tuple[float, float]]:
     n_cross = int(rng.integers(1, 3))
     cuts = np.sort(rng.uniform(y0 + 5, y1 - 5, n_cross))
     edges = [y0, *[c for cut in cuts for c in (cut - 1.4, cut + 1.4)], y1]
-    return [
-        (edges[i], edges[i + 1]) for i in range(0, len(edges), 2) if edges[i + 1] - edges[i] > 2.7
-    ]
+    return [(edges[i], edges[i + 1]) for i in range(0, len(edges), 2) if edges[i + 1] - edges[i] > 2.7]
 
 
 def warehouse_multi_rack(rng: np.random.Generator) -> Scene:
@@ -463,9 +457,7 @@ def scene_from_dict(data: object, where: str) -> Scene:
             raise ConfigError(f"{w}.size: all extents must be > 0")
         cls_name = str(box.get("class", "other")).lower()
         if cls_name not in _CLASS_NAMES:
-            raise ConfigError(
-                f"{w}.class: unknown class '{cls_name}' (known: {', '.join(_CLASS_NAMES)})"
-            )
+            raise ConfigError(f"{w}.class: unknown class '{cls_name}' (known: {', '.join(_CLASS_NAMES)})")
         yaw = _floats([box.get("yaw", 0.0)], 1, f"{w}.yaw")[0]
         color = tuple(_floats(box["color"], 3, f"{w}.color")) if "color" in box else None
         b.box(c[0], c[1], c[2] - s[2] / 2, s[0], s[1], s[2], _CLASS_NAMES[cls_name], yaw, color)  # type: ignore[arg-type]

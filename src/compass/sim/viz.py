@@ -244,9 +244,7 @@ def render_view(env: NavVecEnv, env_id: int = 0, obs: Obs | None = None) -> np.n
     ax_rgb.imshow(obs["rgb"][k].numpy() if "rgb" in obs else blank)
     ax_rgb.set_title("camera RGB", fontsize=10)
     if "depth" in obs:
-        depth = ax_depth.imshow(
-            obs["depth"][k].numpy(), cmap="viridis", norm=LogNorm(vmin=NEAR, vmax=FAR)
-        )
+        depth = ax_depth.imshow(obs["depth"][k].numpy(), cmap="viridis", norm=LogNorm(vmin=NEAR, vmax=FAR))
         bar = fig.colorbar(depth, cax=ax_depth.inset_axes((1.03, 0.0, 0.04, 1.0)))
         ticks = [0.2, 0.5, 1, 2, 5, 10, 20]
         bar.set_ticks(ticks, labels=[f"{t:g}" for t in ticks])
@@ -272,8 +270,7 @@ def render_view(env: NavVecEnv, env_id: int = 0, obs: Obs | None = None) -> np.n
     ax_key.legend(handles=_legend_handles(env), loc="center", ncol=2, fontsize=8, frameon=False)
     dist = float(torch.linalg.norm(obs["goal"][k, :2] - obs["pose"][k, :2]))
     fig.suptitle(
-        f"scene: {inst.scene.name}   embodiment: {env.embodiment.name}   "
-        f"distance to goal: {dist:.2f} m",
+        f"scene: {inst.scene.name}   embodiment: {env.embodiment.name}   distance to goal: {dist:.2f} m",
         fontsize=12,
     )
     canvas.draw()
@@ -336,9 +333,7 @@ class VideoFrames:
                 return True
         return False
 
-    def frame(
-        self, obs: Obs, status: str, event: str = "", new_episode: bool = False
-    ) -> np.ndarray:
+    def frame(self, obs: Obs, status: str, event: str = "", new_episode: bool = False) -> np.ndarray:
         """(H, W, 3) uint8 frame of ``obs``."""
         changed = self.map.set_instance(int(self.env.instance[self.env_id]))
         if changed or self._needs_recentre(obs, new_episode):
@@ -431,9 +426,7 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: int = 10) -
                 writer.close()
 
 
-def record_video(
-    env: NavVecEnv, policy: Policy, steps: int, out_path: str | Path, fps: int = 10
-) -> Path:
+def record_video(env: NavVecEnv, policy: Policy, steps: int, out_path: str | Path, fps: int = 10) -> Path:
     """Roll ``policy`` out for ``steps`` steps from a reset; write one frame per step.
 
     The suffix of ``out_path`` picks the format: ``.mp4`` (H.264 via imageio-ffmpeg) or

@@ -113,9 +113,7 @@ def astar_kernel(cell_cost: np.ndarray, start: int, goal: int) -> np.ndarray:  #
     return path
 
 
-def cost_map(
-    omap: OccupancyMap, inflation: float, comfort: float = 0.6, weight: float = 4.0
-) -> np.ndarray:
+def cost_map(omap: OccupancyMap, inflation: float, comfort: float = 0.6, weight: float = 4.0) -> np.ndarray:
     """Cell costs: inf where the SDF is below ``inflation``, rising towards obstacles.
 
     Cells closer than ``inflation + comfort`` to an obstacle cost up to ``1 + weight``.

@@ -142,9 +142,7 @@ class Teacher:
                 continue
             kappa = 2.0 * ty / max(tx * tx + ty * ty, 1e-6)
             v = v_cap / (1.0 + cfg.curvature_gain * abs(kappa))
-            clearance = float(
-                env.instances[int(env.instance[i])].omap.distance(pose[i : i + 1, :2])[0]
-            )
+            clearance = float(env.instances[int(env.instance[i])].omap.distance(pose[i : i + 1, :2])[0])
             margin = clearance - self.inflation
             v *= float(np.clip(0.4 + 0.6 * margin / cfg.slow_distance, 0.4, 1.0))
             v = min(v, float(np.sqrt(2.0 * cfg.decel * max(dist_goal - cfg.stop_radius, 0.0))))
@@ -195,9 +193,7 @@ class Teacher:
             if path is None:
                 continue
             j = int(self._progress[i])
-            pts = resample(
-                np.concatenate([pose[i : i + 1, :2], path[j + 1 :]]), self.cfg.path_spacing
-            )
+            pts = resample(np.concatenate([pose[i : i + 1, :2], path[j + 1 :]]), self.cfg.path_spacing)
             pts = pts[1 : num_points + 1]
             if len(pts) < num_points:
                 pad = pts[-1:] if len(pts) else pose[i : i + 1, :2]
@@ -205,9 +201,7 @@ class Teacher:
             out[i] = to_robot_frame(pts, pose[i])
         return torch.from_numpy(out)
 
-    def planned_route(
-        self, segments: int = 10, seg_length: float = 1.0
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+    def planned_route(self, segments: int = 10, seg_length: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
         """The A* path as a route like the env's: (N, S, 4) robot-frame segments, (N, S) mask."""
         env = self.env
         pose = env.pose.numpy().astype(np.float64)
@@ -218,9 +212,7 @@ class Teacher:
             if path is None:
                 continue
             j = int(self._progress[i])
-            pts = resample(
-                np.concatenate([pose[i : i + 1, :2], path[j + 1 :]]), seg_length, keep_end=True
-            )
+            pts = resample(np.concatenate([pose[i : i + 1, :2], path[j + 1 :]]), seg_length, keep_end=True)
             local = to_robot_frame(pts, pose[i])
             k = min(segments, len(local) - 1)
             route[i, :k, :2], route[i, :k, 2:] = local[:k], local[1 : k + 1]
@@ -237,9 +229,7 @@ def resample(points: np.ndarray, spacing: float, keep_end: bool = False) -> np.n
     stations = np.arange(0.0, arc[-1] + 1e-9, spacing)
     if keep_end and arc[-1] - stations[-1] > 1e-6:
         stations = np.append(stations, arc[-1])
-    return np.stack(
-        [np.interp(stations, arc, points[:, 0]), np.interp(stations, arc, points[:, 1])], 1
-    )
+    return np.stack([np.interp(stations, arc, points[:, 0]), np.interp(stations, arc, points[:, 1])], 1)
 
 
 def to_robot_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:

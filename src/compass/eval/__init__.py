@@ -1,0 +1,1 @@
+"""Closed-loop evaluation, benchmark tables and plots."""

@@ -1,0 +1,194 @@
+"""Closed-loop evaluation: success rate (SR) and weighted travel time (WTT) per scene.
+
+A policy sees only what a robot has (``POLICY_KEYS``: camera, speed, route, goal heading,
+previous action); privileged observations are removed before it is called. WTT follows
+the authors: (sum of travel times of successful trials) / SR, which equals trials x the
+mean travel time of the successes; it is stored scaled to 640 trials (the paper's count)
+as ``wtt`` so that cells with different trial counts compare, with ``mean_success_time``
+beside it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from compass.sim.camera import CameraCfg
+from compass.sim.env import POLICY_KEYS, NavVecEnv, SimCfg
+
+PAPER_TRIALS = 640
+
+
+class Policy(Protocol):
+    """A closed-loop controller for a batch of envs."""
+
+    def reset(self, mask: torch.Tensor) -> None:
+        """Forget the recurrent state of envs where ``mask`` (N,) is True."""
+        ...
+
+    def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """(N, 3) commands from the robot-side observations."""
+        ...
+
+
+class PolicyView(Mapping[str, torch.Tensor]):
+    """Read-only view of an observation dict that only exposes ``POLICY_KEYS``."""
+
+    def __init__(self, obs: Mapping[str, torch.Tensor]):
+        self._obs = obs
+
+    def __getitem__(self, key: str) -> torch.Tensor:
+        if key not in POLICY_KEYS:
+            raise KeyError(f"'{key}' is privileged: a deployed policy cannot read it")
+        return self._obs[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(k for k in POLICY_KEYS if k in self._obs)
+
+    def __len__(self) -> int:
+        return sum(1 for k in POLICY_KEYS if k in self._obs)
+
+
+@dataclass
+class SceneResult:
+    """One cell of the results table."""
+
+    scene: str
+    trials: int
+    sr: float
+    wtt: float | None
+    mean_success_time: float | None
+    collision_rate: float
+    fall_rate: float
+    timeout_rate: float
+
+
+def weighted_travel_time(
+    success_times: list[float], trials: int, scale_to: int = PAPER_TRIALS
+) -> float | None:
+    """WTT = sum(success travel times) / SR, scaled from ``trials`` to ``scale_to`` trials."""
+    if not success_times:
+        return None
+    sr = len(success_times) / trials
+    return float(sum(success_times) / sr * scale_to / trials)
+
+
+def evaluate_scene(
+    make_policy: Callable[[NavVecEnv], Policy],
+    embodiment: str,
+    scene: str,
+    trials: int,
+    num_envs: int = 16,
+    seed: int = 0,
+    camera: CameraCfg | None = None,
+    pool_size: int = 8,
+    show_progress: bool = True,
+) -> tuple[SceneResult, list[dict[str, Any]]]:
+    """Run ``trials`` episodes (a fixed quota per env, so short episodes are not favoured)."""
+    n = min(num_envs, trials)
+    cfg = SimCfg(
+        num_envs=n,
+        scene=scene,
+        embodiment=embodiment,
+        pool_size=pool_size,
+        camera=camera or CameraCfg(),
+        seed=seed,
+        final_observation=False,
+    )
+    env = NavVecEnv(cfg)
+    policy = make_policy(env)
+    quota = np.full(n, trials // n)
+    quota[: trials % n] += 1
+    counted = np.zeros(n, dtype=int)
+    records: list[dict[str, Any]] = []
+    obs, _ = env.reset()
+    policy.reset(torch.ones(n, dtype=torch.bool))
+    bar = tqdm(total=trials, desc=f"eval {embodiment}/{scene}", disable=not show_progress, leave=False)
+    while (counted < quota).any():
+        with torch.no_grad():
+            actions = policy.act(PolicyView(obs))
+        obs, _, term, trunc, info = env.step(actions)
+        done = term | trunc
+        if done.any():
+            ep = info["episode"]
+            for j, i in enumerate(ep["env_ids"].tolist()):
+                if counted[i] < quota[i]:
+                    counted[i] += 1
+                    records.append(
+                        {
+                            "scene": scene,
+                            "embodiment": embodiment,
+                            "trial": len(records),
+                            "success": bool(info["success"][i]),
+                            "collision": bool(info["collision"][i]),
+                            "fall": bool(info["fall"][i]),
+                            "timeout": bool(info["time_outs"][i]),
+                            "travel_time": float(ep["travel_time"][j]),
+                            "return": float(ep["return"][j]),
+                        }
+                    )
+                    bar.update(1)
+            policy.reset(done)
+    bar.close()
+    env.close()
+    k = len(records)
+    times = [r["travel_time"] for r in records if r["success"]]
+    result = SceneResult(
+        scene=scene,
+        trials=k,
+        sr=len(times) / k,
+        wtt=weighted_travel_time(times, k),
+        mean_success_time=float(np.mean(times)) if times else None,
+        collision_rate=sum(r["collision"] for r in records) / k,
+        fall_rate=sum(r["fall"] for r in records) / k,
+        timeout_rate=sum(r["timeout"] for r in records) / k,
+    )
+    return result, records
+
+
+def evaluate(
+    make_policy: Callable[[NavVecEnv], Policy],
+    policy_name: str,
+    embodiment: str,
+    scenes: list[str],
+    trials: int,
+    out: str | Path | None = None,
+    **kwargs: Any,
+) -> dict[str, Any]:
+    """Evaluate on several scene families; optionally write the JSON result file."""
+    results, all_records = [], []
+    for scene in scenes:
+        res, recs = evaluate_scene(make_policy, embodiment, scene, trials, **kwargs)
+        results.append(asdict(res))
+        all_records += recs
+    report = {"policy": policy_name, "embodiment": embodiment, "results": results}
+    if out is not None:
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(out.suffix + ".tmp")
+        tmp.write_text(json.dumps(report, indent=1))
+        tmp.replace(out)
+    report["records"] = all_records
+    return report
+
+
+def format_table(report: Mapping[str, Any]) -> str:
+    """A small Markdown table of one evaluation report."""
+    lines = [
+        f"policy {report['policy']} on {report['embodiment']}",
+        "| scene | trials | SR | WTT (640) | mean t_s | coll | fall | timeout |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in report["results"]:
+        wtt = "–" if r["wtt"] is None else f"{r['wtt']:.0f}"
+        mt = "–" if r["mean_success_time"] is None else f"{r['mean_success_time']:.1f}"
+        rates = " | ".join(f"{100 * r[k]:.0f}%" for k in ("collision_rate", "fall_rate", "timeout_rate"))
+        lines.append(f"| {r['scene']} | {r['trials']} | {100 * r['sr']:.1f}% | {wtt} | {mt} | {rates} |")
+    return "\n".join(lines)

@@ -1,0 +1,65 @@
+"""Presets: the budgets of each stage for ``quick`` (CI smoke), ``standard`` and ``paper``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from compass.config import ConfigError
+from compass.data.demos import RecordCfg
+from compass.train.il import ILCfg
+
+
+@dataclass(frozen=True)
+class EvalCfg:
+    """Closed-loop evaluation budget."""
+
+    trials: int = 64
+    num_envs: int = 16
+    scenes: tuple[str, ...] = (
+        "warehouse_single_rack",
+        "warehouse_multi_rack",
+        "office",
+        "combined",
+    )
+    embodiments: tuple[str, ...] = ("carter", "h1", "g1", "spot", "digit")
+    seed: int = 1000
+    """Evaluation seed, distinct from every training seed."""
+
+
+@dataclass(frozen=True)
+class PipelineCfg:
+    """Every stage's config for one preset."""
+
+    name: str
+    record: RecordCfg = field(default_factory=RecordCfg)
+    il: ILCfg = field(default_factory=ILCfg)
+    eval: EvalCfg = field(default_factory=EvalCfg)
+
+
+PRESETS: dict[str, PipelineCfg] = {
+    "quick": PipelineCfg(
+        name="quick",
+        record=RecordCfg(episodes=24, num_envs=8, pool_size=2),
+        il=ILCfg(steps=40, batch_size=8, seq_len=4, eval_every=20, checkpoint_every=20),
+        eval=EvalCfg(trials=8, num_envs=8, embodiments=("carter", "h1")),
+    ),
+    "standard": PipelineCfg(
+        name="standard",
+        record=RecordCfg(episodes=1150, num_envs=32, pool_size=16),
+        il=ILCfg(steps=3600, batch_size=16, seq_len=8, eval_every=300, checkpoint_every=300),
+        eval=EvalCfg(trials=128, num_envs=32),
+    ),
+    "paper": PipelineCfg(
+        name="paper",
+        record=RecordCfg(episodes=3000, num_envs=32, pool_size=32),
+        il=ILCfg(steps=20000, batch_size=32, seq_len=8, eval_every=1000, checkpoint_every=1000),
+        eval=EvalCfg(trials=640, num_envs=64),
+    ),
+}
+
+
+def get_preset(name: str) -> PipelineCfg:
+    """The named preset."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
+    return PRESETS[name]

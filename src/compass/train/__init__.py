@@ -1,0 +1,1 @@
+"""Training loops: imitation learning, residual RL, distillation."""

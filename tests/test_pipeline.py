@@ -1,0 +1,38 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from compass.cli import main
+from compass.presets import get_preset
+
+
+def test_quick_pipeline_end_to_end_then_skips_then_forces(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    root = tmp_path / "quick"
+    cfg = get_preset("quick")
+    for emb in cfg.eval.embodiments:
+        report = json.loads((root / "results" / f"base_{emb}.json").read_text())
+        assert report["embodiment"] == emb and report["policy"] == "base"
+        assert [r["scene"] for r in report["results"]] == list(cfg.eval.scenes)
+        for r in report["results"]:
+            assert r["trials"] == cfg.eval.trials
+            assert {"sr", "wtt", "collision_rate", "fall_rate", "timeout_rate"} <= set(r)
+            assert f"| {emb} |" in out
+    assert (root / "il" / "world_model.png").is_file()
+    assert "Not yet available" in out
+    # a rerun skips every finished stage
+    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("done, skipping") == 3
+    # --force redoes that stage only (and what follows it)
+    before = (root / "il" / "latest").read_text()
+    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--force", "eval_base"]) == 0
+    out = capsys.readouterr().out
+    assert "eval_base: running" in out and "il: done, skipping" in out
+    assert (root / "il" / "latest").read_text() == before
