@@ -18,21 +18,25 @@ def test_quick_pipeline_end_to_end_then_skips_then_forces(
     cfg = get_preset("quick")
     for emb in cfg.eval.embodiments:
         report = json.loads((root / "results" / f"base_{emb}.json").read_text())
+        assert f"| {emb} | base |" in out
         assert report["embodiment"] == emb and report["policy"] == "base"
         assert [r["scene"] for r in report["results"]] == list(cfg.eval.scenes)
         for r in report["results"]:
             assert r["trials"] == cfg.eval.trials
             assert {"sr", "wtt", "collision_rate", "fall_rate", "timeout_rate"} <= set(r)
-            assert f"| {emb} |" in out
     assert (root / "il" / "world_model.png").is_file()
     assert "Not yet available" in out
     # a rerun skips every finished stage
     assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert out.count("done, skipping") == 3
+    assert out.count("done, skipping") == 5
+    spec = json.loads((root / "results" / "specialist_h1.json").read_text())
+    assert spec["policy"] == "specialist" and len(spec["results"]) == len(cfg.eval.scenes)
+    assert "| h1 | specialist |" in out
     # --force redoes that stage only (and what follows it)
     before = (root / "il" / "latest").read_text()
     assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--force", "eval_base"]) == 0
     out = capsys.readouterr().out
     assert "eval_base: running" in out and "il: done, skipping" in out
+    assert "rl: done, skipping" in out and "eval_specialists: done, skipping" in out
     assert (root / "il" / "latest").read_text() == before

@@ -150,6 +150,29 @@ def cmd_train_il(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train_rl(args: argparse.Namespace) -> int:
+    """``compass train rl``: residual PPO specialist (or RL from scratch) for one embodiment."""
+    import dataclasses
+
+    from compass.presets import get_preset
+    from compass.train.residual_rl import train_residual
+
+    cfg = dataclasses.replace(
+        get_preset(args.preset).rl,
+        embodiment=args.embodiment,
+        residual=not args.scratch,
+        depth_critic=args.depth_critic,
+        curriculum=args.curriculum,
+    )
+    if args.iterations is not None:
+        cfg = dataclasses.replace(cfg, iterations=args.iterations)
+    if args.scene is not None:
+        cfg = dataclasses.replace(cfg, scene=args.scene)
+    run = train_residual(args.base, args.out, cfg)
+    print(f"trained {'RL-from-scratch' if args.scratch else 'residual'} policy in {run}")
+    return 0
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     """``compass eval``: closed-loop SR / WTT per scene family, JSON result file."""
     from compass.eval.evaluate import evaluate, format_table
@@ -231,6 +254,18 @@ def build_parser() -> argparse.ArgumentParser:
     il.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
     il.add_argument("--steps", type=int, default=None, help="override the preset's step count")
     il.set_defaults(handler=cmd_train_il)
+
+    rl = train_commands.add_parser("rl", help="stage 2: residual PPO specialist on the frozen base")
+    rl.add_argument("--embodiment", required=True, help="robot to specialise for")
+    rl.add_argument("--base", required=True, help="base-policy run folder (stage 1)")
+    rl.add_argument("--out", required=True, help="run folder (resumed if it has checkpoints)")
+    rl.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
+    rl.add_argument("--iterations", type=int, default=None, help="override the preset's PPO iterations")
+    rl.add_argument("--scene", default=None, help="scene subset, e.g. warehouse_multi_rack")
+    rl.add_argument("--scratch", action="store_true", help="RL from scratch: no base action")
+    rl.add_argument("--depth-critic", action="store_true", help="critic on the privileged depth image")
+    rl.add_argument("--curriculum", action="store_true", help="goal-distance curriculum")
+    rl.set_defaults(handler=cmd_train_rl)
 
     ev = commands.add_parser("eval", help="closed-loop SR / WTT of a policy")
     ev.add_argument("--policy", required=True, help="a run folder, or 'teacher'")

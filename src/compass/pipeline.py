@@ -2,8 +2,8 @@
 
 Stages run in order; each writes its outputs under ``runs/<preset>/`` and is skipped on a
 rerun when its outputs are complete. A killed stage resumes (recording continues the
-dataset, training continues from its last checkpoint). ``force`` redoes one stage and
-everything after it.
+dataset, training continues from its last checkpoint). ``force`` redoes one stage (later
+stages keep their outputs; force them too if they should follow).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import json
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tqdm import tqdm
@@ -20,12 +20,13 @@ from tqdm import tqdm
 from compass.config import ConfigError, save_yaml
 from compass.data.demos import load_demos, record_demos
 from compass.eval.evaluate import evaluate, format_table
-from compass.eval.policies import BasePolicy
+from compass.eval.policies import policy_factory
 from compass.presets import PipelineCfg
 from compass.train.checkpoint import latest_checkpoint, read_meta
-from compass.train.il import load_base_policy, train_il
+from compass.train.il import train_il
+from compass.train.residual_rl import train_residual
 
-NOT_YET = ("residual RL", "record specialists", "distill", "benchmark")
+NOT_YET = ("record specialists", "distill", "generalist benchmark")
 """Stages of the paper's workflow that this version does not run yet."""
 
 
@@ -71,38 +72,64 @@ def _il_done(cfg: PipelineCfg, root: Path) -> bool:
     return ckpt is not None and int(read_meta(ckpt)["step"]) >= cfg.il.steps
 
 
-def _eval_path(root: Path, embodiment: str) -> Path:
-    return root / "results" / f"base_{embodiment}.json"
+def _eval_path(root: Path, model: str, embodiment: str) -> Path:
+    return root / "results" / f"{model}_{embodiment}.json"
 
 
-def _run_eval(cfg: PipelineCfg, root: Path) -> None:
-    model = load_base_policy(root / "il")
+def _evaluate_all(cfg: PipelineCfg, root: Path, model: str, embodiments: tuple[str, ...]) -> None:
     e = cfg.eval
-    for emb in e.embodiments:
-        out = _eval_path(root, emb)
+    for emb in embodiments:
+        out = _eval_path(root, model, emb)
         if out.is_file():
             continue
+        spec = root / "il" if model == "base" else root / "rl" / emb
+        name, factory = policy_factory(str(spec))
         report = evaluate(
-            lambda env: BasePolicy(model, env.num_envs),
-            "base",
-            emb,
-            list(e.scenes),
-            e.trials,
-            out=out,
-            num_envs=e.num_envs,
-            seed=e.seed,
+            factory, name, emb, list(e.scenes), e.trials, out=out, num_envs=e.num_envs, seed=e.seed
         )
         print(format_table(report))
 
 
-def _eval_done(cfg: PipelineCfg, root: Path) -> bool:
-    return all(_eval_path(root, emb).is_file() for emb in cfg.eval.embodiments)
+def _run_eval_base(cfg: PipelineCfg, root: Path) -> None:
+    _evaluate_all(cfg, root, "base", cfg.eval.embodiments)
+
+
+def _eval_base_done(cfg: PipelineCfg, root: Path) -> bool:
+    return all(_eval_path(root, "base", emb).is_file() for emb in cfg.eval.embodiments)
+
+
+def _run_rl(cfg: PipelineCfg, root: Path) -> None:
+    for emb in cfg.rl_embodiments:
+        train_residual(root / "il", root / "rl" / emb, replace(cfg.rl, embodiment=emb))
+
+
+def _rl_done(cfg: PipelineCfg, root: Path) -> bool:
+    for emb in cfg.rl_embodiments:
+        ckpt = latest_checkpoint(root / "rl" / emb)
+        if ckpt is None or int(read_meta(ckpt)["step"]) < cfg.rl.iterations:
+            return False
+    return True
+
+
+def _run_eval_specialists(cfg: PipelineCfg, root: Path) -> None:
+    _evaluate_all(cfg, root, "specialist", cfg.rl_embodiments)
+
+
+def _eval_specialists_done(cfg: PipelineCfg, root: Path) -> bool:
+    return all(_eval_path(root, "specialist", emb).is_file() for emb in cfg.rl_embodiments)
 
 
 STAGES = (
     Stage("demos", _run_demos, _demos_done, lambda r: [_demos_path(r)]),
     Stage("il", _run_il, _il_done, lambda r: [r / "il"]),
-    Stage("eval_base", _run_eval, _eval_done, lambda r: [r / "results"]),
+    Stage("eval_base", _run_eval_base, _eval_base_done, lambda r: list((r / "results").glob("base_*.json"))),
+    Stage("rl", _run_rl, _rl_done, lambda r: [r / "rl"]),
+    Stage(
+        "eval_specialists",
+        _run_eval_specialists,
+        _eval_specialists_done,
+        lambda r: list((r / "results").glob("specialist_*.json")),
+    ),
 )
 
 
@@ -119,11 +146,9 @@ def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -
         raise ConfigError(f"--force: unknown stage '{force}' (stages: {', '.join(names)})")
     root.mkdir(parents=True, exist_ok=True)
     save_yaml(cfg, root / "pipeline.yaml")
-    redo = False
     timings = {}
     for i, stage in enumerate(STAGES):
-        redo = redo or stage.name == force
-        if redo:
+        if stage.name == force:
             for path in stage.outputs(root):
                 if path.is_dir():
                     shutil.rmtree(path)
@@ -144,28 +169,30 @@ def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -
 
 
 def write_summary(cfg: PipelineCfg, root: Path) -> Path:
-    """Markdown table of the base policy's SR / WTT per embodiment and scene."""
+    """Markdown table: SR / WTT per embodiment, model and scene, plus the mean SR."""
     scenes = list(cfg.eval.scenes)
     lines = [
-        f"## Base policy (stage 1), preset {cfg.name}: SR % / WTT (scaled to 640 trials)",
+        f"## Preset {cfg.name}: SR % / WTT (scaled to 640 trials), {cfg.eval.trials} trials per cell",
         "",
-        "| embodiment | " + " | ".join(scenes) + " |",
-        "|---|" + "---|" * len(scenes),
+        "| embodiment | model | " + " | ".join(scenes) + " | mean SR |",
+        "|---|---|" + "---|" * (len(scenes) + 1),
     ]
     for emb in cfg.eval.embodiments:
-        path = _eval_path(root, emb)
-        if not path.is_file():
-            continue
-        cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
-        row = []
-        for s in scenes:
-            r = cells.get(s)
-            if r is None:
-                row.append("–")
-            else:
-                wtt = "–" if r["wtt"] is None else f"{r['wtt']:.0f}"
-                row.append(f"{100 * r['sr']:.1f} / {wtt}")
-        lines.append(f"| {emb} | " + " | ".join(row) + " |")
+        for model in ("base", "specialist"):
+            path = _eval_path(root, model, emb)
+            if not path.is_file():
+                continue
+            cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
+            row = []
+            for s in scenes:
+                r = cells.get(s)
+                if r is None:
+                    row.append("–")
+                else:
+                    wtt = "–" if r["wtt"] is None else f"{r['wtt']:.0f}"
+                    row.append(f"{100 * r['sr']:.1f} / {wtt}")
+            mean_sr = 100 * sum(r["sr"] for r in cells.values()) / max(1, len(cells))
+            lines.append(f"| {emb} | {model} | " + " | ".join(row) + f" | {mean_sr:.1f} |")
     out = root / "summary.md"
     out.write_text("\n".join(lines) + "\n")
     return out

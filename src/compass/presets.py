@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from compass.config import ConfigError
 from compass.data.demos import RecordCfg
 from compass.train.il import ILCfg
+from compass.train.residual_rl import ResidualPPOCfg
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,9 @@ class PipelineCfg:
     name: str
     record: RecordCfg = field(default_factory=RecordCfg)
     il: ILCfg = field(default_factory=ILCfg)
+    rl: ResidualPPOCfg = field(default_factory=ResidualPPOCfg)
+    rl_embodiments: tuple[str, ...] = ("carter", "h1", "g1", "spot")
+    """Robots that get a residual specialist (digit is held out)."""
     eval: EvalCfg = field(default_factory=EvalCfg)
 
 
@@ -41,18 +45,22 @@ PRESETS: dict[str, PipelineCfg] = {
         name="quick",
         record=RecordCfg(episodes=24, num_envs=8, pool_size=2),
         il=ILCfg(steps=40, batch_size=8, seq_len=4, eval_every=20, checkpoint_every=20),
+        rl=ResidualPPOCfg(num_envs=8, pool_size=2, steps_per_env=16, iterations=3, checkpoint_every=1),
         eval=EvalCfg(trials=8, num_envs=8, embodiments=("carter", "h1")),
+        rl_embodiments=("h1",),
     ),
     "standard": PipelineCfg(
         name="standard",
         record=RecordCfg(episodes=1150, num_envs=32, pool_size=16),
         il=ILCfg(steps=3600, batch_size=16, seq_len=8, eval_every=300, checkpoint_every=300),
+        rl=ResidualPPOCfg(num_envs=64, pool_size=16, steps_per_env=32, iterations=150, checkpoint_every=10),
         eval=EvalCfg(trials=128, num_envs=32),
     ),
     "paper": PipelineCfg(
         name="paper",
         record=RecordCfg(episodes=3000, num_envs=32, pool_size=32),
         il=ILCfg(steps=20000, batch_size=32, seq_len=8, eval_every=1000, checkpoint_every=1000),
+        rl=ResidualPPOCfg(num_envs=128, pool_size=32, steps_per_env=32, iterations=1000, checkpoint_every=25),
         eval=EvalCfg(trials=640, num_envs=64),
     ),
 }

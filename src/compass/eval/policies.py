@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
 
 import torch
+from tensordict import TensorDict
 
+from compass.eval.evaluate import Policy
 from compass.models.world_model import BaseNavigator, WorldState
 from compass.sim.env import NavVecEnv
 from compass.teacher.controller import Teacher
+
+if TYPE_CHECKING:
+    from compass.train.residual_rl import Specialist
 
 
 class BasePolicy:
@@ -37,6 +43,34 @@ class BasePolicy:
         return out.action
 
 
+class SpecialistPolicy:
+    """Frozen base + residual actor (its mean) in closed loop: a_base + a_res."""
+
+    def __init__(self, specialist: Specialist, num_envs: int):
+        self.base = BasePolicy(specialist.base, num_envs)
+        self.actor = specialist.actor
+        self.residual = specialist.cfg.residual
+
+    def reset(self, mask: torch.Tensor) -> None:
+        """Zero the base's state of envs whose episode (re)starts."""
+        self.base.reset(mask)
+
+    @torch.no_grad()
+    def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """Base command plus the residual computed from p_hat = [p_t, goal heading]."""
+        model = self.base.model
+        out = model.step(
+            self.base.state, obs["rgb"], obs["speed"], obs["route"], obs["route_mask"], obs["prev_action"]
+        )
+        self.base.state = out.state
+        p_hat = TensorDict(
+            {"policy": torch.cat([out.policy_state, obs["goal_heading"]], -1)},
+            batch_size=[out.action.shape[0]],
+        )
+        residual = self.actor(p_hat)
+        return out.action + residual if self.residual else residual
+
+
 class TeacherPolicy:
     """The privileged classical teacher behind the ``Policy`` interface (for reference SR)."""
 
@@ -51,11 +85,28 @@ class TeacherPolicy:
         return self.teacher.act()
 
 
-def policy_factory(spec: str) -> tuple[str, Callable[[NavVecEnv], BasePolicy | TeacherPolicy]]:
-    """``teacher`` or a base-policy run folder -> (name, factory)."""
+def policy_factory(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy]]:
+    """``teacher``, a base-policy run folder or a specialist run folder -> (name, factory)."""
     if spec == "teacher":
         return "teacher", TeacherPolicy
-    from compass.train.il import load_base_policy
+    from pathlib import Path
 
-    model = load_base_policy(spec)
-    return f"base:{spec}", lambda env: BasePolicy(model, env.num_envs)
+    from compass.train.checkpoint import CheckpointError, latest_checkpoint, read_meta
+
+    path = Path(spec)
+    ckpt = path if (path / "meta.json").is_file() else latest_checkpoint(path)
+    if ckpt is None:
+        raise CheckpointError(f"{spec}: no checkpoint found (a run folder, or 'teacher')")
+    kind = read_meta(ckpt).get("kind")
+    if kind == "base":
+        from compass.train.il import load_base_policy
+
+        model = load_base_policy(spec)
+        return "base", lambda env: BasePolicy(model, env.num_envs)
+    if kind == "residual":
+        from compass.train.residual_rl import load_specialist
+
+        specialist = load_specialist(spec)
+        name = "specialist" if specialist.cfg.residual else "scratch"
+        return name, lambda env: SpecialistPolicy(specialist, env.num_envs)
+    raise CheckpointError(f"{ckpt}: unknown checkpoint kind {kind!r}")

@@ -132,6 +132,8 @@ class NavVecEnv:
         self.cfg = cfg
         self.embodiment = embodiment or get_embodiment(cfg.embodiment)
         self.num_envs = cfg.num_envs
+        self.goal_distance_range = (cfg.goal_min_distance, cfg.goal_max_distance)
+        """Range of start-goal distances; a curriculum may change it between episodes."""
         self.rng = np.random.default_rng(cfg.seed)
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self.loco = LocomotionModel(self.embodiment, self.num_envs, cfg.dt, self.generator)
@@ -194,7 +196,7 @@ class NavVecEnv:
             r, c = divmod(cell, w)
             start = omap.cell_to_world(r, c)
             comp = inst.components[r, c]
-            d = self.rng.uniform(cfg.goal_min_distance, cfg.goal_max_distance, 64)
+            d = self.rng.uniform(*self.goal_distance_range, 64)
             a = self.rng.uniform(-np.pi, np.pi, 64)
             cand = start + np.stack([d * np.cos(a), d * np.sin(a)], axis=1)
             gr, gc = omap.world_to_cell(cand)

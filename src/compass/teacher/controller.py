@@ -171,11 +171,13 @@ class Teacher:
         ]
         chosen = torch.zeros_like(command)
         open_ = torch.ones(env.num_envs, dtype=torch.bool)
+        max_step = env.loco.max_step
         for cand in candidates:
-            pose = env.pose.clone()
+            pose, vel = env.pose.clone(), env.loco.velocity.clone()
             hit = torch.zeros(env.num_envs, dtype=torch.bool)
             for _ in range(self.cfg.safety_horizon):
-                pose = integrate_pose(pose, cand, env.cfg.dt)
+                vel = vel + torch.maximum(torch.minimum(cand - vel, max_step), -max_step)
+                pose = integrate_pose(pose, vel, env.cfg.dt)
                 hit |= env.collides(pose, env.instance)
             take = open_ & ~hit
             chosen[take] = cand[take]

@@ -1,0 +1,85 @@
+"""Stage-1 speed: IL training frames/s and one-env inference latency of the base policy.
+
+Training runs ``sequence_losses`` + backward + AdamW on random (B, T) batches of the default
+model (64x96 images) with all cores; inference times ``BaseNavigator.step`` for one env on
+one CPU thread (the deploy case). Prints one JSON object.
+
+    python benchmarks/il_throughput.py [--steps 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+import torch
+
+from compass.models.world_model import BaseNavigator, WorldModelCfg
+from compass.train.il import ILCfg, sequence_losses
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--seq", type=int, default=8)
+    args = parser.parse_args()
+    cfg = ILCfg(batch_size=args.batch, seq_len=args.seq)
+    mc = WorldModelCfg()
+    torch.set_num_threads(os.cpu_count() or 1)
+    torch.manual_seed(0)
+    model = BaseNavigator(mc)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    b, t, h, w = args.batch, args.seq, mc.image_height, mc.image_width
+    batch = {
+        "rgb": torch.randint(0, 255, (b, t, h, w, 3), dtype=torch.uint8),
+        "semantics": torch.randint(0, 8, (b, t, h, w), dtype=torch.uint8),
+        "speed": torch.randn(b, t, 3),
+        "route": torch.randn(b, t, 10, 4),
+        "route_mask": torch.ones(b, t, 10, dtype=torch.bool),
+        "prev_action": torch.randn(b, t, 3),
+        "action": torch.randn(b, t, 3),
+        "path": torch.randn(b, t, 5, 2),
+    }
+    for i in range(args.steps + 3):
+        if i == 3:
+            t0 = time.perf_counter()
+        loss = sequence_losses(model, batch, cfg)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    train_fps = args.steps * b * t / (time.perf_counter() - t0)
+
+    torch.set_num_threads(1)
+    model.eval()
+    state = model.initial_state(1)
+    one = {k: v[:1, 0] for k, v in batch.items()}
+    times = []
+    with torch.no_grad():
+        for i in range(230):
+            s = time.perf_counter()
+            out = model.step(state, one["rgb"], one["speed"], one["route"], one["route_mask"], one["prev_action"])
+            state = out.state
+            if i >= 30:
+                times.append(time.perf_counter() - s)
+    ms = np.array(times) * 1000
+    print(
+        json.dumps(
+            {
+                "train_frames_per_s": round(train_fps, 1),
+                "batch": b,
+                "seq_len": t,
+                "params_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
+                "infer_p50_ms_1thread": round(float(np.percentile(ms, 50)), 2),
+                "infer_p95_ms_1thread": round(float(np.percentile(ms, 95)), 2),
+                "cpus": os.cpu_count(),
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,104 @@
+"""Residual actor-critic for stage 2, as rsl_rl models.
+
+The actor maps the residual state p_hat = [p_t, goal heading] to a residual command:
+a linear projection from p_hat, then a copy of the base policy's command head with its last
+layer zeroed, so at initialisation ``a_res = 0`` exactly and base + residual equals the base.
+The Gaussian has a state-independent std (init 0.1). The critic is an MLP on p_hat, or a
+small CNN on the privileged depth image (the paper's ablation).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from rsl_rl.models import MLPModel
+from rsl_rl.modules import HiddenState
+from tensordict import TensorDict
+from torch import nn
+
+from compass.models.world_model import BaseNavigator
+
+
+class ResidualActor(MLPModel):
+    """rsl_rl actor whose network is [Linear(p_hat -> p), base command head (last layer zeroed)]."""
+
+    def __init__(
+        self,
+        obs: TensorDict,
+        obs_groups: dict[str, list[str]],
+        obs_set: str,
+        output_dim: int,
+        base: BaseNavigator,
+        init_std: float = 0.1,
+        zero_last_layer: bool = True,
+    ) -> None:
+        super().__init__(
+            obs,
+            obs_groups,
+            obs_set,
+            output_dim,
+            hidden_dims=(8,),
+            distribution_cfg={
+                "class_name": "GaussianDistribution",
+                "init_std": init_std,
+                "std_type": "scalar",
+            },
+        )
+        head = copy.deepcopy(base.command_head)
+        last = head[-1]
+        assert isinstance(last, nn.Linear) and last.out_features == output_dim
+        if zero_last_layer:
+            nn.init.zeros_(last.weight)
+            nn.init.zeros_(last.bias)
+        self.mlp = nn.Sequential(nn.Linear(self.obs_dim, base.cfg.policy_dim), *head)
+        for p in self.mlp.parameters():
+            p.requires_grad_(True)
+
+
+class DepthCritic(nn.Module):
+    """Value function on the privileged depth image (N, H, W) concatenated with p_hat."""
+
+    is_recurrent: bool = False
+
+    def __init__(
+        self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int
+    ) -> None:
+        super().__init__()
+        self.obs_groups = obs_groups[obs_set]
+        depth = obs["depth"]
+        _, h, w = depth.shape
+        self.cnn = nn.Sequential(
+            nn.Conv2d(1, 16, 5, 2, 2),
+            nn.ELU(),
+            nn.Conv2d(16, 32, 3, 2, 1),
+            nn.ELU(),
+            nn.Conv2d(32, 32, 3, 2, 1),
+            nn.ELU(),
+            nn.AdaptiveAvgPool2d((2, 3)),
+            nn.Flatten(),
+        )
+        vec = sum(obs[g].shape[-1] for g in self.obs_groups if g != "depth")
+        self.head = nn.Sequential(nn.Linear(32 * 6 + vec, 256), nn.ELU(), nn.Linear(256, output_dim))
+
+    def forward(
+        self,
+        obs: TensorDict,
+        masks: torch.Tensor | None = None,
+        hidden_state: HiddenState = None,
+        stochastic_output: bool = False,
+    ) -> torch.Tensor:
+        """Value (N, 1)."""
+        depth = torch.log(obs["depth"].float().clamp_min(0.1))[:, None]
+        vec = [obs[g] for g in self.obs_groups if g != "depth"]
+        return self.head(torch.cat([self.cnn(depth), *vec], -1))
+
+    def reset(self, dones: torch.Tensor | None = None, hidden_state: HiddenState = None) -> None:
+        """No recurrent state."""
+
+    def get_hidden_state(self) -> HiddenState:
+        """No recurrent state."""
+        return None
+
+    def update_normalization(self, obs: TensorDict) -> None:
+        """No observation normalisation."""

@@ -1,0 +1,76 @@
+"""The stage-2 environment: the simulator with the frozen base navigator inside.
+
+``ResidualNavEnv`` is an rsl_rl ``VecEnv``. It runs the frozen base (world model +
+policy) for all envs in one batch, keeps each env's recurrent state and zeroes it when
+that env's episode ends, gives PPO the residual state ``p_hat = [p_t, goal heading]``,
+and applies ``a_base + a_res`` to the simulator. With ``residual=False`` it applies
+``a_res`` alone (RL from scratch on the same latent state).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from compass.models.world_model import BaseNavigator, WorldState
+from compass.sim.env import NavVecEnv, SimCfg
+
+
+class ResidualNavEnv(VecEnv):
+    """rsl_rl view of ``NavVecEnv`` + frozen base; observation groups ``policy`` (+ ``depth``)."""
+
+    def __init__(self, cfg: SimCfg, base: BaseNavigator, residual: bool = True, depth: bool = False):
+        self.sim = NavVecEnv(cfg)
+        self.base = base.eval()
+        for p in self.base.parameters():
+            p.requires_grad_(False)
+        self.residual = residual
+        self.depth = depth
+        self.cfg = cfg
+        self.num_envs = cfg.num_envs
+        self.num_actions = 3
+        self.max_episode_length = cfg.episode_length
+        self.device = "cpu"
+        self.state: WorldState = base.initial_state(self.num_envs)
+        obs, _ = self.sim.reset()
+        self._advance_base(obs)
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """Steps taken in each env's current episode."""
+        return self.sim.step_count
+
+    @torch.no_grad()
+    def _advance_base(self, obs: dict[str, torch.Tensor]) -> None:
+        out = self.base.step(
+            self.state, obs["rgb"], obs["speed"], obs["route"], obs["route_mask"], obs["prev_action"]
+        )
+        self.state = out.state
+        self.base_action = out.action
+        self.policy_state = out.policy_state
+        self._obs = obs
+
+    def get_observations(self) -> TensorDict:
+        """Current observation groups: ``policy`` = p_hat (N, P + 2), ``depth`` if enabled."""
+        groups: dict[str, torch.Tensor] = {
+            "policy": torch.cat([self.policy_state, self._obs["goal_heading"]], -1)
+        }
+        if self.depth:
+            groups["depth"] = self._obs["depth"]
+        return TensorDict(groups, batch_size=[self.num_envs])
+
+    def composite_action(self, residual_action: torch.Tensor) -> torch.Tensor:
+        """What the simulator receives for a residual action."""
+        return self.base_action + residual_action if self.residual else residual_action
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
+        """Apply a_base + a_res; returns next observations, rewards, dones, extras."""
+        obs, rewards, term, trunc, infos = self.sim.step(self.composite_action(actions))
+        done = term | trunc
+        self.state = self.state.masked(~done)
+        self._advance_base(obs)
+        extras: dict[str, Any] = {"time_outs": trunc, "infos": infos}
+        return self.get_observations(), rewards, done, extras

@@ -1,0 +1,280 @@
+"""Stage 2: PPO (rsl_rl) trains a residual policy per embodiment on the frozen base.
+
+One trainer, two modes: residual (a_base + a_res, actor initialised to a_res = 0) and RL
+from scratch (a_res alone on the same latent state). rsl_rl provides the PPO update,
+rollout storage and GAE; this module is the runner: rollouts, logging, curriculum,
+checkpoints (safetensors, no pickle) and resume.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.storage import RolloutStorage
+from torch import nn
+from torch.utils.tensorboard import SummaryWriter
+from tqdm import tqdm
+
+from compass.config import from_dict, save_yaml, to_dict
+from compass.models.residual import DepthCritic, ResidualActor
+from compass.models.world_model import BaseNavigator
+from compass.sim.camera import CameraCfg
+from compass.sim.env import SimCfg
+from compass.train.checkpoint import (
+    CheckpointError,
+    latest_checkpoint,
+    load_checkpoint,
+    read_meta,
+    save_checkpoint,
+)
+from compass.train.il import load_base_policy
+from compass.train.residual_env import ResidualNavEnv
+
+
+@dataclass(frozen=True)
+class ResidualPPOCfg:
+    """Residual RL for one embodiment (PPO defaults from the COMPASS authors)."""
+
+    embodiment: str = "h1"
+    scene: str = "training_mix"
+    """Scene subset: a family name (e.g. ``warehouse_multi_rack`` for warehouse-only)."""
+    num_envs: int = 64
+    pool_size: int = 16
+    steps_per_env: int = 32
+    iterations: int = 200
+    checkpoint_every: int = 25
+    residual: bool = True
+    """False: RL from scratch (same trainer and latent state, no base action)."""
+    depth_critic: bool = False
+    curriculum: bool = False
+    """Goal-distance curriculum: the maximum goal distance grows from 2.5 m to 5 m."""
+    curriculum_iterations: int = 100
+    init_std: float = 0.1
+    scratch_init_std: float = 0.5
+    """Initial std when learning from scratch (no base to refine, so more exploration)."""
+    learning_rate: float = 1e-4
+    desired_kl: float = 0.01
+    clip_param: float = 0.2
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    gamma: float = 0.99
+    lam: float = 0.95
+    entropy_coef: float = 0.01
+    max_grad_norm: float = 1.0
+    reward_scale: float = 0.1
+    """Rewards are multiplied by this for PPO (the env's goal bonus is 200)."""
+    seed: int = 0
+
+    def sim_cfg(self, camera: CameraCfg) -> SimCfg:
+        """The simulator config of this run."""
+        return SimCfg(
+            num_envs=self.num_envs,
+            embodiment=self.embodiment,
+            scene=self.scene,
+            pool_size=self.pool_size,
+            camera=camera,
+            seed=self.seed,
+        )
+
+
+class ActorCritic(nn.Module):
+    """Holds actor and critic so that one state dict saves both."""
+
+    def __init__(self, actor: nn.Module, critic: nn.Module):
+        super().__init__()
+        self.actor = actor
+        self.critic = critic
+
+
+def build_models(
+    env: ResidualNavEnv, base: BaseNavigator, cfg: ResidualPPOCfg
+) -> tuple[ResidualActor, nn.Module]:
+    """Residual actor (copy of the base command head) and MLP or depth critic."""
+    from rsl_rl.models import MLPModel
+
+    obs = env.get_observations()
+    groups = {"actor": ["policy"], "critic": ["policy", "depth"] if cfg.depth_critic else ["policy"]}
+    std = cfg.init_std if cfg.residual else cfg.scratch_init_std
+    actor = ResidualActor(obs, groups, "actor", 3, base, init_std=std, zero_last_layer=cfg.residual)
+    critic: nn.Module
+    if cfg.depth_critic:
+        critic = DepthCritic(obs, groups, "critic", 1)
+    else:
+        critic = MLPModel(obs, groups, "critic", 1, hidden_dims=(256, 256), activation="elu")
+    return actor, critic
+
+
+def make_ppo(env: ResidualNavEnv, actor: nn.Module, critic: nn.Module, cfg: ResidualPPOCfg) -> PPO:
+    """rsl_rl PPO with the authors' hyper-parameters."""
+    storage = RolloutStorage("rl", env.num_envs, cfg.steps_per_env, env.get_observations(), [3], "cpu")
+    return PPO(
+        actor,
+        critic,
+        storage,
+        num_learning_epochs=cfg.num_learning_epochs,
+        num_mini_batches=cfg.num_mini_batches,
+        clip_param=cfg.clip_param,
+        gamma=cfg.gamma,
+        lam=cfg.lam,
+        entropy_coef=cfg.entropy_coef,
+        learning_rate=cfg.learning_rate,
+        max_grad_norm=cfg.max_grad_norm,
+        schedule="adaptive",
+        desired_kl=cfg.desired_kl,
+    )
+
+
+@torch.no_grad()
+def _policy_kl(actor: ResidualActor, obs: Any, old_mean: torch.Tensor, old_std: torch.Tensor) -> float:
+    actor(obs, stochastic_output=True)
+    new_mean, new_std = actor.output_mean, actor.output_std
+    kl = torch.log(new_std / old_std) + (old_std**2 + (old_mean - new_mean) ** 2) / (2 * new_std**2) - 0.5
+    return float(kl.sum(-1).mean())
+
+
+def train_residual(
+    base_dir: str | Path,
+    out_dir: str | Path,
+    cfg: ResidualPPOCfg,
+    show_progress: bool = True,
+    on_iteration: Callable[[int, dict[str, float]], None] | None = None,
+) -> Path:
+    """Train (or resume) a specialist; returns the run folder."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    base = load_base_policy(base_dir)
+    camera = CameraCfg(base.cfg.image_height, base.cfg.image_width)
+    env = ResidualNavEnv(cfg.sim_cfg(camera), base, residual=cfg.residual, depth=cfg.depth_critic)
+    actor, critic = build_models(env, base, cfg)
+    alg = make_ppo(env, actor, critic, cfg)
+    holder = ActorCritic(actor, critic)
+    meta = {"kind": "residual", "config": to_dict(cfg), "base": str(base_dir), "camera": to_dict(camera)}
+    save_yaml({"residual_ppo": cfg, "base": str(base_dir)}, out_dir / "config.yaml")
+    start, env_steps = 0, 0
+    ckpt = latest_checkpoint(out_dir)
+    if ckpt is not None:
+        saved, _ = load_checkpoint(ckpt, holder, alg.optimizer, restore_rng=True)
+        start, env_steps = int(saved["step"]), int(saved["env_steps"])
+        alg.learning_rate = float(saved["learning_rate"])
+    writer = SummaryWriter(str(out_dir / "tb"))
+    obs = env.get_observations()
+    bar = tqdm(
+        range(start, cfg.iterations),
+        initial=start,
+        total=cfg.iterations,
+        desc=f"rl {cfg.embodiment}",
+        disable=not show_progress,
+    )
+    history: list[dict[str, float]] = []
+    for it in bar:
+        if cfg.curriculum:
+            frac = min(1.0, it / max(1, cfg.curriculum_iterations))
+            env.sim.goal_distance_range = (2.0, 2.5 + 2.5 * frac)
+        t0 = time.perf_counter()
+        episodes: dict[str, list[float]] = {}
+        reward_sum = 0.0
+        term_sums: dict[str, float] = {}
+        alg.train_mode()
+        for _ in range(cfg.steps_per_env):
+            actions = alg.act(obs)
+            obs, rewards, dones, extras = env.step(actions)
+            alg.process_env_step(obs, rewards * cfg.reward_scale, dones, extras)
+            reward_sum += float(rewards.mean())
+            for name, value in extras["infos"]["reward_terms"].items():
+                term_sums[name] = term_sums.get(name, 0.0) + float(value.mean())
+            ep = extras["infos"].get("episode")
+            if ep is not None:
+                ids = ep["env_ids"]
+                info = extras["infos"]
+                for key in ("success", "collision", "fall", "time_outs"):
+                    episodes.setdefault(key, []).extend(info[key][ids].float().tolist())
+                for key, value in ep.items():
+                    if key.startswith("reward/") or key in ("return", "length"):
+                        episodes.setdefault(key, []).extend(value.float().tolist())
+        env_steps += cfg.steps_per_env * cfg.num_envs
+        collect_s = time.perf_counter() - t0
+        alg.compute_returns(obs)
+        sample = alg.storage.observations.flatten(0, 1)[:: max(1, cfg.num_envs // 8)]
+        with torch.no_grad():
+            actor(sample, stochastic_output=True)
+            old_mean, old_std = actor.output_mean.clone(), actor.output_std.clone()
+        losses = alg.update()
+        stats = {f"loss/{k}": float(v) for k, v in losses.items()}
+        stats["policy/kl"] = _policy_kl(actor, sample, old_mean, old_std)
+        stats["policy/std"] = float(actor.output_std.mean())
+        stats["policy/learning_rate"] = float(alg.learning_rate)
+        stats["perf/env_steps_per_s"] = cfg.steps_per_env * cfg.num_envs / collect_s
+        stats["env_steps"] = float(env_steps)
+        stats["rollout/mean_reward"] = reward_sum / cfg.steps_per_env
+        stats.update({f"rollout/{k}": v / cfg.steps_per_env for k, v in term_sums.items()})
+        for key, values in episodes.items():
+            name = {
+                "success": "sr",
+                "collision": "collision_rate",
+                "fall": "fall_rate",
+                "time_outs": "timeout_rate",
+            }.get(key, key)
+            stats[f"episode/{name}"] = float(np.mean(values))
+        for k, v in stats.items():
+            writer.add_scalar(k, v, it + 1)
+        history.append(stats)
+        bar.set_postfix(
+            sr=f"{stats.get('episode/sr', float('nan')):.2f}",
+            std=f"{stats['policy/std']:.3f}",
+            sps=f"{stats['perf/env_steps_per_s']:.0f}",
+        )
+        if on_iteration is not None:
+            on_iteration(it + 1, stats)
+        if (it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations:
+            save_checkpoint(
+                out_dir,
+                it + 1,
+                holder,
+                alg.optimizer,
+                {**meta, "env_steps": env_steps, "learning_rate": alg.learning_rate},
+            )
+    writer.close()
+    env.sim.close()
+    return out_dir
+
+
+@dataclass
+class Specialist:
+    """A loaded specialist: frozen base + residual actor (deterministic mean at eval)."""
+
+    base: BaseNavigator
+    actor: nn.Module
+    cfg: ResidualPPOCfg
+    camera: CameraCfg
+
+
+def load_specialist(run_dir: str | Path) -> Specialist:
+    """Load a residual-RL run (its base is loaded from the path recorded in the checkpoint)."""
+    path = Path(run_dir)
+    ckpt = path if (path / "meta.json").is_file() else latest_checkpoint(path)
+    if ckpt is None:
+        raise CheckpointError(f"{run_dir}: no checkpoint found (train it with `compass train rl`)")
+    meta = read_meta(ckpt)
+    if meta.get("kind") != "residual":
+        raise CheckpointError(f"{ckpt}: not a residual-RL checkpoint (kind {meta.get('kind')!r})")
+    cfg = from_dict(ResidualPPOCfg, meta["config"])
+    camera = from_dict(CameraCfg, meta["camera"])
+    base = load_base_policy(meta["base"])
+    env = ResidualNavEnv(
+        SimCfg(num_envs=1, embodiment=cfg.embodiment, scene="office", pool_size=1, camera=camera, seed=0),
+        base,
+        residual=cfg.residual,
+        depth=cfg.depth_critic,
+    )
+    actor, critic = build_models(env, base, cfg)
+    env.sim.close()
+    load_checkpoint(ckpt, ActorCritic(actor, critic))
+    return Specialist(base.eval(), actor.eval(), cfg, camera)

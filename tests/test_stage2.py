@@ -1,0 +1,120 @@
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from compass.data.demos import record_demos
+from compass.sim.camera import CameraCfg
+from compass.sim.env import SimCfg
+from compass.train.checkpoint import latest_checkpoint, read_meta
+from compass.train.il import ILCfg, load_base_policy, train_il
+from compass.train.residual_env import ResidualNavEnv
+from compass.train.residual_rl import ResidualPPOCfg, build_models, load_specialist, make_ppo, train_residual
+from test_stage1 import RECORD, TINY
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("stage2")
+    demos = record_demos(RECORD, root / "demos.h5")
+    cfg = ILCfg(model=TINY, steps=2, batch_size=2, seq_len=4, eval_every=2, checkpoint_every=2)
+    return train_il(demos, root / "il", cfg, show_progress=False)
+
+
+def _env(base_run, scene, n=4, residual=True, embodiment="h1"):
+    base = load_base_policy(base_run)
+    cfg = SimCfg(num_envs=n, scene=scene, embodiment=embodiment, pool_size=1, camera=CameraCfg(32, 48))
+    return ResidualNavEnv(cfg, base, residual=residual), base
+
+
+def test_composite_equals_base_at_initialisation(base_run, open_scene):
+    env, base = _env(base_run, open_scene)
+    cfg = ResidualPPOCfg(num_envs=4)
+    actor, _ = build_models(env, base, cfg)
+    obs = env.get_observations()
+    residual = actor(obs)  # deterministic mean
+    assert torch.equal(residual, torch.zeros_like(residual))
+    assert torch.equal(env.composite_action(residual), env.base_action)
+    # and the actor's hidden layers are the base command head's
+    assert torch.equal(actor.mlp[1].weight, base.command_head[0].weight)
+    actor(obs, stochastic_output=True)
+    assert torch.allclose(actor.output_std, torch.full((4, 3), 0.1))
+
+
+def test_base_gets_no_gradient_during_ppo_update(base_run, open_scene):
+    env, base = _env(base_run, open_scene)
+    cfg = ResidualPPOCfg(num_envs=4, steps_per_env=4, num_mini_batches=2, num_learning_epochs=2)
+    actor, critic = build_models(env, base, cfg)
+    alg = make_ppo(env, actor, critic, cfg)
+    before = {k: v.clone() for k, v in base.state_dict().items()}
+    obs = env.get_observations()
+    for _ in range(cfg.steps_per_env):
+        a = alg.act(obs)
+        obs, r, d, extras = env.step(a)
+        alg.process_env_step(obs, r, d, extras)
+    alg.compute_returns(obs)
+    alg.update()
+    assert all(p.grad is None for p in base.parameters())
+    assert all(torch.equal(before[k], v) for k, v in base.state_dict().items())
+    assert any(p.grad is not None for p in actor.parameters())
+
+
+def test_gae_matches_hand_computation(base_run, open_scene):
+    env, base = _env(base_run, open_scene, n=1)
+    cfg = ResidualPPOCfg(num_envs=1, steps_per_env=3, gamma=0.9, lam=0.5)
+    actor, critic = build_models(env, base, cfg)
+    alg = make_ppo(env, actor, critic, cfg)
+    st = alg.storage
+    st.rewards[:] = torch.tensor([1.0, 2.0, 3.0]).view(3, 1, 1)
+    st.values[:] = torch.tensor([0.5, 1.0, 1.5]).view(3, 1, 1)
+    st.dones[:] = torch.tensor([0, 1, 0], dtype=st.dones.dtype).view(3, 1, 1)
+    st.step = 3
+    last_value = 2.0
+    with torch.no_grad():
+        for p in critic.parameters():
+            p.zero_()
+        critic.mlp[-1].bias.fill_(last_value)
+    alg.compute_returns(TensorDict({"policy": env.get_observations()["policy"]}, batch_size=[1]))
+    # by hand: step 2: delta = 3 + 0.9*2 - 1.5 = 3.3, A2 = 3.3
+    # step 1 (done): delta = 2 - 1 = 1, A1 = 1
+    # step 0: delta = 1 + 0.9*1.0 - 0.5 = 1.4, A0 = 1.4 + 0.9*0.5*1 = 1.85
+    expected_returns = torch.tensor([1.85 + 0.5, 1.0 + 1.0, 3.3 + 1.5])
+    assert torch.allclose(st.returns.flatten(), expected_returns, atol=1e-5)
+
+
+def test_resume_restores_weights_optimizer_and_iteration(base_run, open_scene, tmp_path):
+    cfg = ResidualPPOCfg(
+        embodiment="g1",
+        scene=open_scene,
+        num_envs=4,
+        pool_size=1,
+        steps_per_env=4,
+        iterations=2,
+        checkpoint_every=1,
+    )
+    out = tmp_path / "rl"
+    train_residual(base_run, out, cfg, show_progress=False)
+    meta2 = read_meta(latest_checkpoint(out))
+    assert meta2["step"] == 2 and meta2["env_steps"] == 2 * 4 * 4
+    spec2 = load_specialist(out)
+    seen = []
+    train_residual(
+        base_run,
+        out,
+        dataclasses.replace(cfg, iterations=3),
+        show_progress=False,
+        on_iteration=lambda i, s: seen.append(i),
+    )
+    assert seen == [3]  # continued from iteration 2, not from scratch
+    meta3 = read_meta(latest_checkpoint(out))
+    assert meta3["step"] == 3 and meta3["env_steps"] == 3 * 4 * 4
+    from safetensors.torch import load_file
+
+    opt = load_file(str(latest_checkpoint(out) / "optimizer.safetensors"))
+    step_values = {float(v) for k, v in opt.items() if k.endswith(".step")}
+    assert step_values == {3 * cfg.num_learning_epochs * cfg.num_mini_batches}, step_values
+    spec3 = load_specialist(out)
+    assert dataclasses.replace(spec3.cfg, iterations=2) == spec2.cfg
