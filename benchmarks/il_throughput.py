@@ -61,7 +61,9 @@ def main() -> None:
     with torch.no_grad():
         for i in range(230):
             s = time.perf_counter()
-            out = model.step(state, one["rgb"], one["speed"], one["route"], one["route_mask"], one["prev_action"])
+            out = model.step(
+                state, one["rgb"], one["speed"], one["route"], one["route_mask"], one["prev_action"]
+            )
             state = out.state
             if i >= 30:
                 times.append(time.perf_counter() - s)

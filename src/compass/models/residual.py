@@ -1,8 +1,10 @@
 """Residual actor-critic for stage 2, as rsl_rl models.
 
 The actor maps the residual state p_hat = [p_t, goal heading] to a residual command:
-a linear projection from p_hat, then a copy of the base policy's command head with its last
-layer zeroed, so at initialisation ``a_res = 0`` exactly and base + residual equals the base.
+a linear projection from p_hat (initialised to the identity on p_t and zero on the goal
+heading, so the copied layers start from the base's own features), then a copy of the base
+policy's command head with its last layer zeroed, so at initialisation ``a_res = 0`` exactly
+and base + residual equals the base.
 The Gaussian has a state-independent std (init 0.1). The critic is an MLP on p_hat, or a
 small CNN on the privileged depth image (the paper's ablation).
 """
@@ -51,7 +53,12 @@ class ResidualActor(MLPModel):
         if zero_last_layer:
             nn.init.zeros_(last.weight)
             nn.init.zeros_(last.bias)
-        self.mlp = nn.Sequential(nn.Linear(self.obs_dim, base.cfg.policy_dim), *head)
+        projection = nn.Linear(self.obs_dim, base.cfg.policy_dim)
+        with torch.no_grad():  # identity on p_t, zero on the goal heading: the head sees what the base sees
+            projection.weight.zero_()
+            projection.weight[:, : base.cfg.policy_dim] = torch.eye(base.cfg.policy_dim)
+            projection.bias.zero_()
+        self.mlp = nn.Sequential(projection, *head)
         for p in self.mlp.parameters():
             p.requires_grad_(True)
 

@@ -90,9 +90,9 @@ class SimCfg:
     ray_backend: str = "embree"
     ray_threads: int | None = None
     render: bool = True
+    """Set False to skip the camera (e.g. a teacher that needs no images)."""
     final_observation: bool = True
     """Put the last observation of each finished episode in ``infos["final_obs"]``."""
-    """Set False to skip the camera (e.g. a teacher that needs no images)."""
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -91,9 +91,10 @@ class Teacher:
         self._refresh_maps()
         goals = self.env.goal[:, :2].numpy()
         poses = self.env.pose[:, :2].numpy()
+        fresh = (self.env.step_count == 0).numpy()
         for i in range(self.env.num_envs):
             path = self.paths[i]
-            if path is None or not np.allclose(goals[i], self._goal_seen[i]):
+            if path is None or fresh[i] or not np.allclose(goals[i], self._goal_seen[i]):
                 self._plan(i)
                 continue
             j = self._advance(i, poses[i])

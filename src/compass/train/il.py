@@ -87,9 +87,9 @@ class SequenceData:
 
 
 def sequence_losses(
-    model: BaseNavigator, batch: dict[str, torch.Tensor], cfg: ILCfg
+    model: BaseNavigator, batch: dict[str, torch.Tensor], cfg: ILCfg, sample: bool = True
 ) -> dict[str, torch.Tensor]:
-    """All stage-1 losses for one (B, T) batch, plus diagnostics."""
+    """All stage-1 losses for one (B, T) batch, plus diagnostics (``sample``: draw z)."""
     b, t = batch["action"].shape[:2]
     state = model.initial_state(b)
     weights = torch.tensor(cfg.semantic_class_weights[:NUM_CLASSES])
@@ -106,7 +106,7 @@ def sequence_losses(
             batch["route"][:, k],
             batch["route_mask"][:, k],
             batch["prev_action"][:, k],
-            sample=True,
+            sample=sample,
         )
         state = step.state
         totals["action"] = totals["action"] + (step.action - batch["action"][:, k]).abs().sum(-1).mean()
@@ -151,7 +151,7 @@ def validate(model: BaseNavigator, data: SequenceData, cfg: ILCfg, batches: int 
     acc: dict[str, list[float]] = {}
     for _ in range(batches):
         batch = data.sample(cfg.batch_size, g)
-        res = sequence_losses(model, batch, cfg)
+        res = sequence_losses(model, batch, cfg, sample=False)
         err = (res["action_pred"] - batch["action"][:, -1]).abs()
         metrics = {
             **{f"loss/{k}": float(res[k]) for k in ("action", "path", "kl", "semantic", "total")},

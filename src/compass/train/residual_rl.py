@@ -81,6 +81,7 @@ class ResidualPPOCfg:
             pool_size=self.pool_size,
             camera=camera,
             seed=self.seed,
+            final_observation=False,
         )
 
 
@@ -150,13 +151,23 @@ def train_residual(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
-    base = load_base_policy(base_dir)
+    base_ckpt = (
+        latest_checkpoint(base_dir) if not (Path(base_dir) / "meta.json").is_file() else Path(base_dir)
+    )
+    if base_ckpt is None:
+        raise CheckpointError(f"{base_dir}: no base-policy checkpoint (train it with `compass train il`)")
+    base = load_base_policy(base_ckpt)
     camera = CameraCfg(base.cfg.image_height, base.cfg.image_width)
     env = ResidualNavEnv(cfg.sim_cfg(camera), base, residual=cfg.residual, depth=cfg.depth_critic)
     actor, critic = build_models(env, base, cfg)
     alg = make_ppo(env, actor, critic, cfg)
     holder = ActorCritic(actor, critic)
-    meta = {"kind": "residual", "config": to_dict(cfg), "base": str(base_dir), "camera": to_dict(camera)}
+    meta = {
+        "kind": "residual",
+        "config": to_dict(cfg),
+        "base": str(base_ckpt.resolve()),
+        "camera": to_dict(camera),
+    }
     save_yaml({"residual_ppo": cfg, "base": str(base_dir)}, out_dir / "config.yaml")
     start, env_steps = 0, 0
     ckpt = latest_checkpoint(out_dir)
@@ -184,9 +195,10 @@ def train_residual(
         term_sums: dict[str, float] = {}
         alg.train_mode()
         for _ in range(cfg.steps_per_env):
-            actions = alg.act(obs)
-            obs, rewards, dones, extras = env.step(actions)
-            alg.process_env_step(obs, rewards * cfg.reward_scale, dones, extras)
+            with torch.inference_mode():
+                actions = alg.act(obs)
+                obs, rewards, dones, extras = env.step(actions)
+                alg.process_env_step(obs, rewards * cfg.reward_scale, dones, extras)
             reward_sum += float(rewards.mean())
             for name, value in extras["infos"]["reward_terms"].items():
                 term_sums[name] = term_sums.get(name, 0.0) + float(value.mean())
@@ -201,7 +213,8 @@ def train_residual(
                         episodes.setdefault(key, []).extend(value.float().tolist())
         env_steps += cfg.steps_per_env * cfg.num_envs
         collect_s = time.perf_counter() - t0
-        alg.compute_returns(obs)
+        with torch.inference_mode():
+            alg.compute_returns(obs)
         sample = alg.storage.observations.flatten(0, 1)[:: max(1, cfg.num_envs // 8)]
         with torch.no_grad():
             actor(sample, stochastic_output=True)

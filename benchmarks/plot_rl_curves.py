@@ -1,0 +1,77 @@
+r"""Plot training success rate against environment steps for RL runs (the paper's Fig. 8).
+
+Reads each run's TensorBoard scalars (``episode/sr``, ``env_steps``) and writes a PNG; also
+prints one JSON object per run with the final smoothed SR.
+
+    python benchmarks/plot_rl_curves.py --out docs/img/rl_h1.png \
+        residual=runs/standard/rl/h1 scratch=runs/standard/rl_scratch/h1
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+
+def read_curve(run: Path, tag: str = "episode/sr") -> tuple[np.ndarray, np.ndarray]:
+    """(env steps, values) of a scalar from a run's TensorBoard folder."""
+    acc = EventAccumulator(str(run / "tb"))
+    acc.Reload()
+    steps = {e.step: e.value for e in acc.Scalars("env_steps")}
+    points = [(steps[e.step], e.value) for e in acc.Scalars(tag) if e.step in steps]
+    points.sort()
+    arr = np.array(points, dtype=float).reshape(-1, 2)
+    return arr[:, 0], arr[:, 1]
+
+
+def smooth(y: np.ndarray, window: int = 10) -> np.ndarray:
+    """Trailing moving average."""
+    out = np.empty_like(y)
+    for i in range(len(y)):
+        out[i] = y[max(0, i - window + 1) : i + 1].mean()
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", help="label=run_folder")
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--title", default="h1: residual RL vs RL from scratch")
+    args = parser.parse_args()
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for item in args.runs:
+        label, path = item.split("=", 1)
+        x, y = read_curve(Path(path))
+        ys = smooth(y)
+        ax.plot(x / 1e3, ys, label=label, linewidth=2)
+        ax.plot(x / 1e3, y, alpha=0.2, linewidth=1, color=ax.lines[-1].get_color())
+        print(
+            json.dumps(
+                {
+                    "run": label,
+                    "env_steps": int(x[-1]) if len(x) else 0,
+                    "final_sr_smoothed": round(float(ys[-1]), 3) if len(ys) else None,
+                }
+            )
+        )
+    ax.set_xlabel("environment steps (thousands)")
+    ax.set_ylabel("training success rate")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title(args.title)
+    fig.tight_layout()
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+
+
+if __name__ == "__main__":
+    main()
