@@ -29,7 +29,12 @@ def test_quick_pipeline_end_to_end_then_skips_then_forces(
     # a rerun skips every finished stage
     assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert out.count("done, skipping") == 5
+    assert out.count("done, skipping") == 8
+    for kind in ("physical", "onehot"):
+        for emb in cfg.eval.embodiments:
+            g = json.loads((root / "results" / f"generalist-{kind}_{emb}.json").read_text())
+            assert g["policy"] == f"generalist-{kind}"
+            assert f"| {emb} | generalist-{kind} |" in out
     spec = json.loads((root / "results" / "specialist_h1.json").read_text())
     assert spec["policy"] == "specialist" and len(spec["results"]) == len(cfg.eval.scenes)
     assert "| h1 | specialist |" in out

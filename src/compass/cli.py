@@ -173,6 +173,30 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_record(args: argparse.Namespace) -> int:
+    """``compass record``: roll out a specialist for distillation (resumable)."""
+    from compass.data.specialists import SpecialistRecordCfg, record_specialist
+
+    out = Path(args.out)
+    _check_suffix(out, (".h5", ".hdf5"), "a specialist dataset")
+    cfg = SpecialistRecordCfg(
+        episodes=args.episodes, scene=args.scene, num_envs=args.num_envs, seed=args.seed
+    )
+    record_specialist(args.policy, out, cfg)
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_distill(args: argparse.Namespace) -> int:
+    """``compass distill``: KL-distil the specialists in a folder into one generalist."""
+    from compass.train.distill import DistillCfg, train_distill
+
+    cfg = DistillCfg(embedding=args.embedding, loss=args.loss, data=args.episodes, steps=args.steps)
+    run = train_distill(args.data, args.out, cfg)
+    print(f"trained generalist in {run}")
+    return 0
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     """``compass eval``: closed-loop SR / WTT per scene family, JSON result file."""
     from compass.eval.evaluate import evaluate, format_table
@@ -266,6 +290,26 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--depth-critic", action="store_true", help="critic on the privileged depth image")
     rl.add_argument("--curriculum", action="store_true", help="goal-distance curriculum")
     rl.set_defaults(handler=cmd_train_rl)
+
+    rec = commands.add_parser("record", help="stage 3: roll out a specialist for distillation")
+    rec.add_argument("--policy", required=True, help="specialist run folder")
+    rec.add_argument("--out", required=True, help="output .h5 (an existing one is resumed)")
+    rec.add_argument("--episodes", type=int, default=256)
+    rec.add_argument("--scene", default="training_mix")
+    rec.add_argument("--num-envs", type=int, default=32)
+    rec.add_argument("--seed", type=int, default=500)
+    rec.set_defaults(handler=cmd_record)
+
+    dis = commands.add_parser("distill", help="stage 3: distil specialists into one generalist")
+    dis.add_argument("--data", required=True, help="folder of specialist .h5 datasets")
+    dis.add_argument("--out", required=True, help="generalist run folder")
+    dis.add_argument("--embedding", choices=("physical", "onehot"), default="physical")
+    dis.add_argument("--loss", choices=("kl", "mse"), default="kl")
+    dis.add_argument(
+        "--episodes", choices=("all", "good"), default="all", help="all episodes or successful ones"
+    )
+    dis.add_argument("--steps", type=int, default=4000)
+    dis.set_defaults(handler=cmd_distill)
 
     ev = commands.add_parser("eval", help="closed-loop SR / WTT of a policy")
     ev.add_argument("--policy", required=True, help="a run folder, or 'teacher'")

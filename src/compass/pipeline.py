@@ -19,15 +19,19 @@ from tqdm import tqdm
 
 from compass.config import ConfigError, save_yaml
 from compass.data.demos import load_demos, record_demos
+from compass.data.specialists import load_specialist_data, record_specialist
 from compass.eval.evaluate import evaluate, format_table
 from compass.eval.policies import policy_factory
 from compass.presets import PipelineCfg
 from compass.train.checkpoint import latest_checkpoint, read_meta
+from compass.train.distill import train_distill
 from compass.train.il import train_il
 from compass.train.residual_rl import train_residual
 
-NOT_YET = ("record specialists", "distill", "generalist benchmark")
-"""Stages of the paper's workflow that this version does not run yet."""
+NOT_YET = ("the benchmark's plots, per-trial CSV and videos", "the paper's ablation runs")
+"""Parts of the paper's workflow that this version does not run yet."""
+
+EMBEDDINGS = ("physical", "onehot")
 
 
 @dataclass(frozen=True)
@@ -119,6 +123,54 @@ def _eval_specialists_done(cfg: PipelineCfg, root: Path) -> bool:
     return all(_eval_path(root, "specialist", emb).is_file() for emb in cfg.rl_embodiments)
 
 
+def _run_record(cfg: PipelineCfg, root: Path) -> None:
+    for emb in cfg.rl_embodiments:
+        record_specialist(root / "rl" / emb, root / "data" / f"{emb}.h5", cfg.record_specialists)
+
+
+def _record_done(cfg: PipelineCfg, root: Path) -> bool:
+    for emb in cfg.rl_embodiments:
+        path = root / "data" / f"{emb}.h5"
+        if (
+            not path.is_file()
+            or int(load_specialist_data(path)[1]["episodes"]) < cfg.record_specialists.episodes
+        ):
+            return False
+    return True
+
+
+def _run_distill(cfg: PipelineCfg, root: Path) -> None:
+    for kind in EMBEDDINGS:
+        if latest_checkpoint(root / f"generalist_{kind}") is None:
+            train_distill(root / "data", root / f"generalist_{kind}", replace(cfg.distill, embedding=kind))
+
+
+def _distill_done(cfg: PipelineCfg, root: Path) -> bool:
+    return all(latest_checkpoint(root / f"generalist_{kind}") is not None for kind in EMBEDDINGS)
+
+
+def _generalist_cells(cfg: PipelineCfg) -> list[tuple[str, str]]:
+    """(embedding, robot): physical on every robot, one-hot on every robot too (digit via nearest)."""
+    return [(kind, emb) for kind in EMBEDDINGS for emb in cfg.eval.embodiments]
+
+
+def _run_eval_generalist(cfg: PipelineCfg, root: Path) -> None:
+    e = cfg.eval
+    for kind, emb in _generalist_cells(cfg):
+        out = _eval_path(root, f"generalist-{kind}", emb)
+        if out.is_file():
+            continue
+        name, factory = policy_factory(str(root / f"generalist_{kind}"))
+        report = evaluate(
+            factory, name, emb, list(e.scenes), e.trials, out=out, num_envs=e.num_envs, seed=e.seed
+        )
+        print(format_table(report))
+
+
+def _eval_generalist_done(cfg: PipelineCfg, root: Path) -> bool:
+    return all(_eval_path(root, f"generalist-{k}", emb).is_file() for k, emb in _generalist_cells(cfg))
+
+
 STAGES = (
     Stage("demos", _run_demos, _demos_done, lambda r: [_demos_path(r)]),
     Stage("il", _run_il, _il_done, lambda r: [r / "il"]),
@@ -129,6 +181,14 @@ STAGES = (
         _run_eval_specialists,
         _eval_specialists_done,
         lambda r: list((r / "results").glob("specialist_*.json")),
+    ),
+    Stage("record", _run_record, _record_done, lambda r: [r / "data"]),
+    Stage("distill", _run_distill, _distill_done, lambda r: [r / f"generalist_{k}" for k in EMBEDDINGS]),
+    Stage(
+        "eval_generalist",
+        _run_eval_generalist,
+        _eval_generalist_done,
+        lambda r: list((r / "results").glob("generalist-*.json")),
     ),
 )
 
@@ -178,7 +238,7 @@ def write_summary(cfg: PipelineCfg, root: Path) -> Path:
         "|---|---|" + "---|" * (len(scenes) + 1),
     ]
     for emb in cfg.eval.embodiments:
-        for model in ("base", "specialist"):
+        for model in ("base", "specialist", "generalist-physical", "generalist-onehot"):
             path = _eval_path(root, model, emb)
             if not path.is_file():
                 continue

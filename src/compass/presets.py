@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 from compass.config import ConfigError
 from compass.data.demos import RecordCfg
+from compass.data.specialists import SpecialistRecordCfg
+from compass.train.distill import DistillCfg
 from compass.train.il import ILCfg
 from compass.train.residual_rl import ResidualPPOCfg
 
@@ -37,6 +39,8 @@ class PipelineCfg:
     rl: ResidualPPOCfg = field(default_factory=ResidualPPOCfg)
     rl_embodiments: tuple[str, ...] = ("carter", "h1", "g1", "spot")
     """Robots that get a residual specialist (digit is held out)."""
+    record_specialists: SpecialistRecordCfg = field(default_factory=SpecialistRecordCfg)
+    distill: DistillCfg = field(default_factory=DistillCfg)
     eval: EvalCfg = field(default_factory=EvalCfg)
 
 
@@ -48,12 +52,16 @@ PRESETS: dict[str, PipelineCfg] = {
         rl=ResidualPPOCfg(num_envs=8, pool_size=2, steps_per_env=16, iterations=3, checkpoint_every=1),
         eval=EvalCfg(trials=8, num_envs=8, embodiments=("carter", "h1")),
         rl_embodiments=("h1",),
+        record_specialists=SpecialistRecordCfg(episodes=4, num_envs=4, pool_size=2),
+        distill=DistillCfg(steps=50, batch_size=64),
     ),
     "standard": PipelineCfg(
         name="standard",
         record=RecordCfg(episodes=1150, num_envs=32, pool_size=16),
         il=ILCfg(steps=3600, batch_size=16, seq_len=8, eval_every=300, checkpoint_every=300),
         rl=ResidualPPOCfg(num_envs=64, pool_size=16, steps_per_env=32, iterations=150, checkpoint_every=10),
+        record_specialists=SpecialistRecordCfg(episodes=256, num_envs=32, pool_size=16),
+        distill=DistillCfg(steps=4000),
         eval=EvalCfg(trials=128, num_envs=32),
     ),
     "paper": PipelineCfg(
@@ -61,6 +69,8 @@ PRESETS: dict[str, PipelineCfg] = {
         record=RecordCfg(episodes=3000, num_envs=32, pool_size=32),
         il=ILCfg(steps=20000, batch_size=32, seq_len=8, eval_every=1000, checkpoint_every=1000),
         rl=ResidualPPOCfg(num_envs=128, pool_size=32, steps_per_env=32, iterations=1000, checkpoint_every=25),
+        record_specialists=SpecialistRecordCfg(episodes=1024, num_envs=64, pool_size=32),
+        distill=DistillCfg(steps=20000),
         eval=EvalCfg(trials=640, num_envs=64),
     ),
 }

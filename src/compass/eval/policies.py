@@ -14,6 +14,8 @@ from compass.sim.env import NavVecEnv
 from compass.teacher.controller import Teacher
 
 if TYPE_CHECKING:
+    from compass.sim.embodiments import Embodiment
+    from compass.train.distill import LoadedGeneralist
     from compass.train.residual_rl import Specialist
 
 
@@ -71,6 +73,34 @@ class SpecialistPolicy:
         return out.action + residual if self.residual else residual
 
 
+class GeneralistPolicy:
+    """Frozen base + the distilled generalist on [p_hat, e]: the generalist's mean is the command."""
+
+    def __init__(
+        self, generalist: LoadedGeneralist, base: BaseNavigator, embodiment: Embodiment, num_envs: int
+    ):
+        from compass.train.distill import embedding_for
+
+        self.base = BasePolicy(base, num_envs)
+        self.model = generalist.model
+        self.embedding = embedding_for(embodiment, generalist.cfg.embedding, generalist.trained)
+
+    def reset(self, mask: torch.Tensor) -> None:
+        """Zero the base's state of envs whose episode (re)starts."""
+        self.base.reset(mask)
+
+    @torch.no_grad()
+    def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """The generalist's mean command."""
+        out = self.base.model.step(
+            self.base.state, obs["rgb"], obs["speed"], obs["route"], obs["route_mask"], obs["prev_action"]
+        )
+        self.base.state = out.state
+        p_hat = torch.cat([out.policy_state, obs["goal_heading"]], -1)
+        mean, _ = self.model(p_hat, self.embedding)
+        return mean
+
+
 class TeacherPolicy:
     """The privileged classical teacher behind the ``Policy`` interface (for reference SR)."""
 
@@ -109,4 +139,12 @@ def policy_factory(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy]]:
         specialist = load_specialist(spec)
         name = "specialist" if specialist.cfg.residual else "scratch"
         return name, lambda env: SpecialistPolicy(specialist, env.num_envs)
+    if kind == "generalist":
+        from compass.train.distill import load_generalist
+        from compass.train.il import load_base_policy
+
+        generalist = load_generalist(spec)
+        base = load_base_policy(generalist.base_path)
+        name = f"generalist-{generalist.cfg.embedding}"
+        return name, lambda env: GeneralistPolicy(generalist, base, env.embodiment, env.num_envs)
     raise CheckpointError(f"{ckpt}: unknown checkpoint kind {kind!r}")

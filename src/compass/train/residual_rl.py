@@ -264,7 +264,7 @@ class Specialist:
     """A loaded specialist: frozen base + residual actor (deterministic mean at eval)."""
 
     base: BaseNavigator
-    actor: nn.Module
+    actor: ResidualActor
     cfg: ResidualPPOCfg
     camera: CameraCfg
 

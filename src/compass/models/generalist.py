@@ -1,0 +1,121 @@
+"""Stage 3: the generalist policy and embodiment embeddings.
+
+The generalist is an MLP on ``[p_hat, e]`` that outputs the *absolute* command mean (base +
+residual, as the authors' generalist does), with one global, state-independent std.
+``e`` is either the paper's one-hot over the trained robots, or (beyond the paper) a
+*physical* embedding computed from the embodiment spec, so that a robot never trained on
+(digit, or a user's YAML robot) still gets a meaningful embedding.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from compass.sim.embodiments import Embodiment
+
+ONEHOT_DIM = 8
+"""Size of the one-hot embedding (room for up to 8 trained robots, as the authors)."""
+
+
+def _physical_features(emb: Embodiment) -> list[float]:
+    """Raw physical descriptors, each roughly in [0, 1] after the fixed scaling below."""
+    loc, lim, fp = emb.locomotion, emb.limits, emb.footprint
+
+    def finite(x: float, cap: float) -> float:
+        return cap if not math.isfinite(x) else min(x, cap)
+
+    return [
+        emb.height / 2.0,
+        fp.inscribed_radius / 0.6,
+        fp.circumscribed_radius / 0.8,
+        emb.camera.height / 2.0,
+        lim.vx_max / 2.0,
+        lim.vy_max / 1.0,
+        lim.wz_max / 2.0,
+        loc.lag_tau / 0.6,
+        finite(loc.accel_limit, 8.0) / 8.0,
+        loc.command_delay_steps / 3.0,
+        float(loc.can_fall),
+        finite(loc.max_brake_decel, 6.0) / 6.0,
+        finite(loc.max_lateral_accel, 6.0) / 6.0,
+        finite(loc.max_centripetal, 6.0) / 6.0,
+        loc.tracking_noise / 0.1,
+        (loc.bob_amplitude + loc.sway_amplitude) / 0.1,
+    ]
+
+
+PHYSICAL_DIM = 16
+"""Size of the physical embedding."""
+
+
+def physical_embedding(emb: Embodiment) -> torch.Tensor:
+    """(16,) embedding from size, camera height, velocity limits and response parameters."""
+    feats = _physical_features(emb)
+    assert len(feats) == PHYSICAL_DIM
+    return torch.tensor(feats, dtype=torch.float32)
+
+
+def onehot_embedding(name: str, trained: Sequence[str], nearest: str | None = None) -> torch.Tensor:
+    """(8,) one-hot of ``name`` among ``trained``; an unseen robot uses ``nearest``'s slot."""
+    key = name if name in trained else nearest
+    if key is None or key not in trained:
+        raise ValueError(f"one-hot embedding: '{name}' was not trained on; give the nearest trained robot")
+    out = torch.zeros(ONEHOT_DIM)
+    out[list(trained).index(key)] = 1.0
+    return out
+
+
+def nearest_trained(emb: Embodiment, trained: Sequence[Embodiment]) -> str:
+    """The trained robot whose physical embedding is closest to ``emb``'s."""
+    target = physical_embedding(emb)
+    dists = [float(torch.linalg.norm(physical_embedding(t) - target)) for t in trained]
+    return trained[dists.index(min(dists))].name
+
+
+@dataclass(frozen=True)
+class GeneralistCfg:
+    """Generalist network sizes."""
+
+    input_dim: int
+    embedding: str = "physical"
+    hidden: tuple[int, ...] = (512, 256, 128)
+    init_std: float = 0.1
+
+    @property
+    def embedding_dim(self) -> int:
+        """Size of e."""
+        return PHYSICAL_DIM if self.embedding == "physical" else ONEHOT_DIM
+
+
+class Generalist(nn.Module):
+    """MLP on [p_hat, e] -> command mean (3,), plus a global std (3,)."""
+
+    def __init__(self, cfg: GeneralistCfg):
+        super().__init__()
+        self.cfg = cfg
+        layers: list[nn.Module] = []
+        d = cfg.input_dim + cfg.embedding_dim
+        for h in cfg.hidden:
+            layers += [nn.Linear(d, h), nn.ReLU()]
+            d = h
+        layers.append(nn.Linear(d, 3))
+        self.mlp = nn.Sequential(*layers)
+        self.log_std = nn.Parameter(torch.full((3,), math.log(cfg.init_std)))
+
+    def forward(self, p_hat: torch.Tensor, embedding: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean (B, 3) and std (B, 3)."""
+        e = embedding.expand(p_hat.shape[0], -1) if embedding.ndim == 1 else embedding
+        mean = self.mlp(torch.cat([p_hat, e], -1))
+        return mean, self.log_std.exp().expand_as(mean)
+
+
+def gaussian_kl(
+    mu_t: torch.Tensor, sigma_t: torch.Tensor, mu_s: torch.Tensor, sigma_s: torch.Tensor
+) -> torch.Tensor:
+    """KL(teacher || student) of diagonal Gaussians, per dimension."""
+    return torch.log(sigma_s / sigma_t) + (sigma_t**2 + (mu_t - mu_s) ** 2) / (2 * sigma_s**2) - 0.5

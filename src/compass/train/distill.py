@@ -1,0 +1,160 @@
+"""Stage 3: distil specialists into one generalist conditioned on an embodiment embedding.
+
+Loss KL(specialist || generalist) of the per-dimension Gaussians (the authors'), or MSE on
+the mean (the ablation); data from all episodes or successful ones only (the other ablation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from compass.config import ConfigError, from_dict, save_yaml, to_dict
+from compass.data.specialists import load_specialist_data
+from compass.models.generalist import (
+    Generalist,
+    GeneralistCfg,
+    gaussian_kl,
+    onehot_embedding,
+    physical_embedding,
+)
+from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.train.checkpoint import (
+    CheckpointError,
+    latest_checkpoint,
+    load_checkpoint,
+    read_meta,
+    save_checkpoint,
+)
+
+CANONICAL_ORDER = ("carter", "h1", "g1", "spot")
+
+
+@dataclass(frozen=True)
+class DistillCfg:
+    """Distillation run."""
+
+    embedding: str = "physical"
+    loss: str = "kl"
+    data: str = "all"
+    """``all`` episodes, or ``good``: successful episodes only."""
+    steps: int = 4000
+    batch_size: int = 512
+    lr: float = 1e-3
+    hidden: tuple[int, ...] = (512, 256, 128)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.embedding not in ("physical", "onehot"):
+            raise ValueError(f"embedding must be 'physical' or 'onehot', got '{self.embedding}'")
+        if self.loss not in ("kl", "mse"):
+            raise ValueError(f"loss must be 'kl' or 'mse', got '{self.loss}'")
+        if self.data not in ("all", "good"):
+            raise ValueError(f"data must be 'all' or 'good', got '{self.data}'")
+
+
+def embedding_for(emb: Embodiment, kind: str, trained: list[str]) -> torch.Tensor:
+    """The embedding of a robot given the trained robots (an unseen one: nearest one-hot slot)."""
+    from compass.models.generalist import nearest_trained
+
+    if kind == "physical":
+        return physical_embedding(emb)
+    nearest = nearest_trained(emb, [get_embodiment(t) for t in trained])
+    return onehot_embedding(emb.name, trained, nearest=nearest)
+
+
+def train_distill(
+    data_dir: str | Path, out_dir: str | Path, cfg: DistillCfg, show_progress: bool = True
+) -> Path:
+    """Train a generalist on every ``*.h5`` specialist dataset in ``data_dir``."""
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    files = sorted(data_dir.glob("*.h5"))
+    if not files:
+        raise ConfigError(f"{data_dir}: no specialist datasets (*.h5); record them with `compass record`")
+    torch.manual_seed(cfg.seed)
+    parts, names, bases = [], [], set()
+    for f in files:
+        arrays, attrs = load_specialist_data(f)
+        name = str(attrs["embodiment"])
+        keep = arrays["success"] if cfg.data == "good" else np.ones(len(arrays["action"]), bool)
+        parts.append((name, {k: torch.from_numpy(v[keep]) for k, v in arrays.items()}))
+        names.append(name)
+        bases.add(str(read_meta(latest_checkpoint(attrs["specialist"]) or attrs["specialist"])["base"]))
+    if len(bases) != 1:
+        raise ConfigError(f"{data_dir}: specialists were trained on different base policies: {sorted(bases)}")
+    trained = [n for n in CANONICAL_ORDER if n in names] + sorted(
+        n for n in names if n not in CANONICAL_ORDER
+    )
+    p_hat = torch.cat([p["p_hat"] for _, p in parts])
+    mean_t = torch.cat([p["action"] for _, p in parts])
+    std_t = torch.cat([p["action_std"] for _, p in parts]).clamp_min(1e-3)
+    emb = torch.cat(
+        [
+            embedding_for(get_embodiment(n), cfg.embedding, trained).expand(len(p["action"]), -1)
+            for n, p in parts
+        ]
+    )
+    if len(p_hat) == 0:
+        raise ConfigError(f"{data_dir}: no rows left after the '{cfg.data}' filter")
+    model = Generalist(GeneralistCfg(input_dim=p_hat.shape[1], embedding=cfg.embedding, hidden=cfg.hidden))
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, cfg.steps // 4), gamma=0.5)
+    g = torch.Generator().manual_seed(cfg.seed)
+    bar = tqdm(
+        range(cfg.steps), desc=f"distill {cfg.embedding}/{cfg.loss}/{cfg.data}", disable=not show_progress
+    )
+    for _ in bar:
+        idx = torch.randint(len(p_hat), (cfg.batch_size,), generator=g)
+        mu_s, sigma_s = model(p_hat[idx], emb[idx])
+        if cfg.loss == "kl":
+            loss = gaussian_kl(mean_t[idx], std_t[idx], mu_s, sigma_s).mean()
+        else:
+            loss = ((mu_s - mean_t[idx]) ** 2).sum(-1).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        bar.set_postfix(loss=f"{float(loss):.4f}")
+    meta = {
+        "kind": "generalist",
+        "config": to_dict(cfg),
+        "trained": trained,
+        "input_dim": int(p_hat.shape[1]),
+        "base": bases.pop(),
+        "rows": int(len(p_hat)),
+    }
+    out_dir.mkdir(parents=True, exist_ok=True)
+    save_yaml({"distill": cfg, "data": str(data_dir)}, out_dir / "config.yaml")
+    save_checkpoint(out_dir, cfg.steps, model, opt, meta)
+    return out_dir
+
+
+@dataclass
+class LoadedGeneralist:
+    """A generalist with what it needs at run time."""
+
+    model: Generalist
+    cfg: DistillCfg
+    trained: list[str]
+    base_path: str
+
+
+def load_generalist(run_dir: str | Path) -> LoadedGeneralist:
+    """Load a distilled generalist."""
+    path = Path(run_dir)
+    ckpt = path if (path / "meta.json").is_file() else latest_checkpoint(path)
+    if ckpt is None:
+        raise CheckpointError(f"{run_dir}: no checkpoint found (train it with `compass distill`)")
+    meta = read_meta(ckpt)
+    if meta.get("kind") != "generalist":
+        raise CheckpointError(f"{ckpt}: not a generalist checkpoint (kind {meta.get('kind')!r})")
+    cfg = from_dict(DistillCfg, meta["config"])
+    model = Generalist(
+        GeneralistCfg(input_dim=int(meta["input_dim"]), embedding=cfg.embedding, hidden=cfg.hidden)
+    )
+    load_checkpoint(ckpt, model)
+    return LoadedGeneralist(model.eval(), cfg, list(meta["trained"]), str(meta["base"]))
