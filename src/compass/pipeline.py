@@ -20,6 +20,7 @@ from tqdm import tqdm
 from compass.config import ConfigError, save_yaml
 from compass.data.demos import load_demos, record_demos
 from compass.data.specialists import load_specialist_data, record_specialist
+from compass.eval.benchmark import write_benchmark
 from compass.eval.evaluate import evaluate, format_table
 from compass.eval.policies import policy_factory
 from compass.presets import PipelineCfg
@@ -28,7 +29,7 @@ from compass.train.distill import train_distill
 from compass.train.il import train_il
 from compass.train.residual_rl import train_residual
 
-NOT_YET = ("the benchmark's plots, per-trial CSV and videos", "the paper's ablation runs")
+NOT_YET = ("benchmark videos", "the hospital column", "the paper's ablation runs")
 """Parts of the paper's workflow that this version does not run yet."""
 
 EMBEDDINGS = ("physical", "onehot")
@@ -224,6 +225,12 @@ def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: finished in {timings[stage.name]:.0f} s")
     summary = write_summary(cfg, root)
     print(summary.read_text())
+    table = write_benchmark(
+        root / "results", root / "benchmark", list(cfg.eval.scenes), list(cfg.eval.embodiments)
+    )
+    print(
+        f"Benchmark (paper's Table 1 layout): {table}; plots: {table.parent / 'sr.png'}, {table.parent / 'wtt.png'}"
+    )
     print(f"Not yet available in this version: {', '.join(NOT_YET)}.")
     return summary
 

@@ -175,8 +175,21 @@ def evaluate(
         tmp = out.with_suffix(out.suffix + ".tmp")
         tmp.write_text(json.dumps(report, indent=1))
         tmp.replace(out)
+        write_trials_csv(all_records, out.with_suffix(".csv"))
     report["records"] = all_records
     return report
+
+
+def write_trials_csv(records: list[dict[str, Any]], path: Path) -> None:
+    """Per-trial rows (scene, trial, success, collision, fall, timeout, travel time, return)."""
+    import csv
+
+    if not records:
+        return
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(records[0]))
+        writer.writeheader()
+        writer.writerows(records)
 
 
 def format_table(report: Mapping[str, Any]) -> str:

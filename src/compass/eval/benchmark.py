@@ -1,0 +1,109 @@
+"""Benchmark report: the paper's Table 1 layout, a flat results.json, and SR / WTT bar plots.
+
+Reads the evaluation reports ``<model>_<embodiment>.json`` written by ``evaluate`` (and
+their per-trial ``.csv``) from a results folder.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+MODEL_ORDER = ("base", "specialist", "scratch", "generalist-physical", "generalist-onehot")
+MODEL_LABELS = {
+    "base": "X-Mobility-style base",
+    "specialist": "residual RL specialist",
+    "scratch": "RL from scratch",
+    "generalist-physical": "generalist (physical e)",
+    "generalist-onehot": "generalist (one-hot e)",
+}
+
+
+def collect(results_dir: Path) -> list[dict[str, Any]]:
+    """One dict per (model, embodiment, scene) cell, with the evaluation fields and ``model``."""
+    cells = []
+    for path in sorted(results_dir.glob("*_*.json")):
+        report = json.loads(path.read_text())
+        model = path.stem.rsplit("_", 1)[0]
+        if "results" not in report:
+            continue
+        for r in report["results"]:
+            cells.append({"model": model, "embodiment": report["embodiment"], **r})
+    return cells
+
+
+def table_markdown(cells: list[dict[str, Any]], scenes: list[str], embodiments: list[str]) -> str:
+    """Rows = embodiment x model, columns = scene (SR %, WTT), as in the paper's Table 1."""
+    index = {(c["model"], c["embodiment"], c["scene"]): c for c in cells}
+    head = "| robot | model | " + " | ".join(f"{s} SR | {s} WTT" for s in scenes) + " |"
+    lines = [head, "|---|---|" + "---|---|" * len(scenes)]
+    for emb in embodiments:
+        for model in MODEL_ORDER:
+            row = [index.get((model, emb, s)) for s in scenes]
+            if not any(row):
+                continue
+            vals = []
+            for c in row:
+                if c is None:
+                    vals += ["–", "–"]
+                else:
+                    vals += [f"{100 * c['sr']:.1f}", "–" if c["wtt"] is None else f"{c['wtt']:.0f}"]
+            lines.append(f"| {emb} | {MODEL_LABELS.get(model, model)} | " + " | ".join(vals) + " |")
+    return "\n".join(lines)
+
+
+def bar_plots(
+    cells: list[dict[str, Any]], scenes: list[str], embodiments: list[str], out_dir: Path
+) -> list[Path]:
+    """sr.png and wtt.png: grouped bars per robot, one bar per model, one panel per scene."""
+    paths = []
+    models = [m for m in MODEL_ORDER if any(c["model"] == m for c in cells)]
+    index = {(c["model"], c["embodiment"], c["scene"]): c for c in cells}
+    for metric, label in (("sr", "success rate"), ("wtt", "weighted travel time (640 trials)")):
+        fig, axes = plt.subplots(1, len(scenes), figsize=(4.2 * len(scenes), 3.4), sharey=True, squeeze=False)
+        width = 0.8 / max(1, len(models))
+        x = np.arange(len(embodiments))
+        for ax, scene in zip(axes[0], scenes, strict=True):
+            for k, model in enumerate(models):
+                vals = []
+                for emb in embodiments:
+                    c = index.get((model, emb, scene))
+                    v = None if c is None else c[metric]
+                    vals.append(np.nan if v is None else v)
+                ax.bar(
+                    x + (k - (len(models) - 1) / 2) * width, vals, width, label=MODEL_LABELS.get(model, model)
+                )
+            ax.set_xticks(x, embodiments)
+            ax.set_title(scene, fontsize=9)
+            ax.grid(axis="y", alpha=0.3)
+        axes[0][0].set_ylabel(label)
+        if metric == "sr":
+            axes[0][0].set_ylim(0, 1)
+        axes[0][-1].legend(fontsize=7, loc="upper right")
+        fig.tight_layout()
+        path = out_dir / f"{metric}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def write_benchmark(
+    results_dir: str | Path, out_dir: str | Path, scenes: list[str], embodiments: list[str]
+) -> Path:
+    """Write table.md, results.json and the bar plots; returns the table path."""
+    results_dir, out_dir = Path(results_dir), Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cells = collect(results_dir)
+    (out_dir / "results.json").write_text(json.dumps(cells, indent=1))
+    table = out_dir / "table.md"
+    table.write_text(table_markdown(cells, scenes, embodiments) + "\n")
+    bar_plots(cells, scenes, embodiments, out_dir)
+    return table
