@@ -25,6 +25,14 @@ def test_quick_pipeline_end_to_end_then_skips_then_forces(
             assert r["trials"] == cfg.eval.trials
             assert {"sr", "wtt", "collision_rate", "fall_rate", "timeout_rate"} <= set(r)
     assert (root / "il" / "world_model.png").is_file()
+    table = (root / "benchmark" / "table.md").read_text()
+    assert "| h1 | residual RL specialist |" in table and "| carter | generalist (one-hot e) |" in table
+    assert (root / "benchmark" / "sr.png").is_file() and (root / "benchmark" / "wtt.png").is_file()
+    cells = json.loads((root / "benchmark" / "results.json").read_text())
+    models = {c["model"] for c in cells}
+    assert {"base", "specialist", "generalist-physical", "generalist-onehot"} <= models
+    assert all({"model", "embodiment", "scene", "sr", "wtt"} <= set(c) for c in cells)
+    assert (root / "results" / "base_h1.csv").read_text().startswith("scene,embodiment,trial,success")
     assert "Not yet available" in out
     # a rerun skips every finished stage
     assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0

@@ -232,7 +232,7 @@ def train_il(
         initial=start,
         total=cfg.steps,
         desc="train il",
-        disable=not show_progress,
+        disable=None if show_progress else True,
     )
     t0, frames = time.perf_counter(), 0
     for step in bar:

@@ -182,7 +182,7 @@ def train_residual(
         initial=start,
         total=cfg.iterations,
         desc=f"rl {cfg.embodiment}",
-        disable=not show_progress,
+        disable=None if show_progress else True,
     )
     history: list[dict[str, float]] = []
     for it in bar:
