@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -9,11 +10,27 @@ from compass.cli import main
 from compass.presets import get_preset
 
 
-def test_quick_pipeline_end_to_end_then_skips_then_forces(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+def test_quick_pipeline_killed_resumes_then_skips_then_forces(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    import compass.pipeline as pipeline
+
+    real = pipeline.train_residual
+
+    def killed(base, out, cfg, **kw):
+        # train one PPO iteration, then die mid-stage as a kill would
+        real(base, out, replace(cfg, iterations=1), **kw)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pipeline, "train_residual", killed)
+    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 2
+    assert "interrupted" in capsys.readouterr().err
+    monkeypatch.setattr(pipeline, "train_residual", real)
     assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0
     out = capsys.readouterr().out
+    for stage in ("demos", "il", "eval_base"):
+        assert f"{stage}: done, skipping" in out
+    assert "rl: running" in out
     root = tmp_path / "quick"
     cfg = get_preset("quick")
     for emb in cfg.eval.embodiments:

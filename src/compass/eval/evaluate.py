@@ -110,7 +110,9 @@ def evaluate_scene(
     records: list[dict[str, Any]] = []
     obs, _ = env.reset()
     policy.reset(torch.ones(n, dtype=torch.bool))
-    bar = tqdm(total=trials, desc=f"eval {embodiment}/{scene}", disable=None if show_progress else True, leave=False)
+    bar = tqdm(
+        total=trials, desc=f"eval {embodiment}/{scene}", disable=None if show_progress else True, leave=False
+    )
     while (counted < quota).any():
         with torch.no_grad():
             actions = policy.act(PolicyView(obs))

@@ -105,7 +105,9 @@ def train_distill(
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, cfg.steps // 4), gamma=0.5)
     g = torch.Generator().manual_seed(cfg.seed)
     bar = tqdm(
-        range(cfg.steps), desc=f"distill {cfg.embedding}/{cfg.loss}/{cfg.data}", disable=None if show_progress else True
+        range(cfg.steps),
+        desc=f"distill {cfg.embedding}/{cfg.loss}/{cfg.data}",
+        disable=None if show_progress else True,
     )
     for _ in bar:
         idx = torch.randint(len(p_hat), (cfg.batch_size,), generator=g)
