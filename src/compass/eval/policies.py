@@ -33,14 +33,7 @@ class BasePolicy:
     @torch.no_grad()
     def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """Commands from camera, speed, route and previous action."""
-        out = self.model.step(
-            self.state,
-            obs["rgb"],
-            obs["speed"],
-            obs["route"],
-            obs["route_mask"],
-            obs["prev_action"],
-        )
+        out = self.model.step_obs(self.state, obs)
         self.state = out.state
         return out.action
 
@@ -61,9 +54,7 @@ class SpecialistPolicy:
     def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """Base command plus the residual computed from p_hat = [p_t, goal heading]."""
         model = self.base.model
-        out = model.step(
-            self.base.state, obs["rgb"], obs["speed"], obs["route"], obs["route_mask"], obs["prev_action"]
-        )
+        out = model.step_obs(self.base.state, obs)
         self.base.state = out.state
         p_hat = TensorDict(
             {"policy": torch.cat([out.policy_state, obs["goal_heading"]], -1)},
@@ -92,9 +83,7 @@ class GeneralistPolicy:
     @torch.no_grad()
     def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """The generalist's mean command."""
-        out = self.base.model.step(
-            self.base.state, obs["rgb"], obs["speed"], obs["route"], obs["route_mask"], obs["prev_action"]
-        )
+        out = self.base.model.step_obs(self.base.state, obs)
         self.base.state = out.state
         p_hat = torch.cat([out.policy_state, obs["goal_heading"]], -1)
         mean, _ = self.model(p_hat, self.embedding)
@@ -119,15 +108,11 @@ def policy_factory(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy]]:
     """``teacher``, a base-policy run folder or a specialist run folder -> (name, factory)."""
     if spec == "teacher":
         return "teacher", TeacherPolicy
-    from pathlib import Path
 
-    from compass.train.checkpoint import CheckpointError, latest_checkpoint, read_meta
+    from compass.train.checkpoint import CheckpointError, resolve_checkpoint
 
-    path = Path(spec)
-    ckpt = path if (path / "meta.json").is_file() else latest_checkpoint(path)
-    if ckpt is None:
-        raise CheckpointError(f"{spec}: no checkpoint found (a run folder, or 'teacher')")
-    kind = read_meta(ckpt).get("kind")
+    ckpt, meta = resolve_checkpoint(spec, hint="a run folder, or 'teacher'")
+    kind = meta.get("kind")
     if kind == "base":
         from compass.train.il import load_base_policy
 

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import torch
@@ -260,6 +261,20 @@ class BaseNavigator(nn.Module):
         action, path = self.heads(policy_state)
         return StepOutput(
             action, path, policy_state, WorldState(h, z), post_mean, post_std, prior_mean, prior_std
+        )
+
+    def step_obs(
+        self, state: WorldState, obs: Mapping[str, torch.Tensor], sample: bool = False
+    ) -> StepOutput:
+        """``step`` on an observation mapping with the simulator's policy keys."""
+        return self.step(
+            state,
+            obs["rgb"],
+            obs["speed"],
+            obs["route"],
+            obs["route_mask"],
+            obs["prev_action"],
+            sample=sample,
         )
 
     def decode_semantics(self, state: WorldState) -> torch.Tensor:

@@ -102,6 +102,23 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
     return path if (path / "meta.json").is_file() else None
 
 
+def resolve_checkpoint(
+    path: str | Path, kind: str | None = None, hint: str = ""
+) -> tuple[Path, dict[str, Any]]:
+    """A checkpoint folder (given directly, or a run folder's latest) and its metadata.
+
+    With ``kind``, a checkpoint of another kind is refused; ``hint`` says how to make one.
+    """
+    path = Path(path)
+    ckpt = path if (path / "meta.json").is_file() else latest_checkpoint(path)
+    if ckpt is None:
+        raise CheckpointError(f"{path}: no checkpoint found{f' ({hint})' if hint else ''}")
+    meta = read_meta(ckpt)
+    if kind is not None and meta.get("kind") != kind:
+        raise CheckpointError(f"{ckpt}: not a {kind} checkpoint (kind {meta.get('kind')!r})")
+    return ckpt, meta
+
+
 def read_meta(ckpt: str | Path) -> dict[str, Any]:
     """The JSON metadata of a checkpoint folder."""
     path = Path(ckpt) / "meta.json"

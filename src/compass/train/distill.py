@@ -24,10 +24,10 @@ from compass.models.generalist import (
 )
 from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.train.checkpoint import (
-    CheckpointError,
     latest_checkpoint,
     load_checkpoint,
     read_meta,
+    resolve_checkpoint,
     save_checkpoint,
 )
 
@@ -147,13 +147,7 @@ class LoadedGeneralist:
 
 def load_generalist(run_dir: str | Path) -> LoadedGeneralist:
     """Load a distilled generalist."""
-    path = Path(run_dir)
-    ckpt = path if (path / "meta.json").is_file() else latest_checkpoint(path)
-    if ckpt is None:
-        raise CheckpointError(f"{run_dir}: no checkpoint found (train it with `compass distill`)")
-    meta = read_meta(ckpt)
-    if meta.get("kind") != "generalist":
-        raise CheckpointError(f"{ckpt}: not a generalist checkpoint (kind {meta.get('kind')!r})")
+    ckpt, meta = resolve_checkpoint(run_dir, "generalist", "train it with `compass distill`")
     cfg = from_dict(DistillCfg, meta["config"])
     model = Generalist(
         GeneralistCfg(input_dim=int(meta["input_dim"]), embedding=cfg.embedding, hidden=cfg.hidden)

@@ -295,15 +295,9 @@ def _plain(attrs: dict[str, Any]) -> dict[str, Any]:
 def load_base_policy(run_dir: str | Path) -> BaseNavigator:
     """The trained base navigator of a run folder (or a checkpoint folder), in eval mode."""
     from compass.config import from_dict
-    from compass.train.checkpoint import CheckpointError, read_meta
+    from compass.train.checkpoint import resolve_checkpoint
 
-    path = Path(run_dir)
-    ckpt = path if (path / "meta.json").is_file() else latest_checkpoint(path)
-    if ckpt is None:
-        raise CheckpointError(f"{run_dir}: no checkpoint found (train it with `compass train il`)")
-    meta = read_meta(ckpt)
-    if meta.get("kind") != "base":
-        raise CheckpointError(f"{ckpt}: not a base-policy checkpoint (kind {meta.get('kind')!r})")
+    ckpt, meta = resolve_checkpoint(run_dir, "base", "train it with `compass train il`")
     cfg = from_dict(ILCfg, meta["config"])
     model = BaseNavigator(cfg.model)
     load_checkpoint(ckpt, model)

@@ -45,9 +45,7 @@ class ResidualNavEnv(VecEnv):
 
     @torch.no_grad()
     def _advance_base(self, obs: dict[str, torch.Tensor]) -> None:
-        out = self.base.step(
-            self.state, obs["rgb"], obs["speed"], obs["route"], obs["route_mask"], obs["prev_action"]
-        )
+        out = self.base.step_obs(self.state, obs)
         self.state = out.state
         self.base_action = out.action
         self.policy_state = out.policy_state

@@ -27,13 +27,7 @@ from compass.models.residual import DepthCritic, ResidualActor
 from compass.models.world_model import BaseNavigator
 from compass.sim.camera import CameraCfg
 from compass.sim.env import SimCfg
-from compass.train.checkpoint import (
-    CheckpointError,
-    latest_checkpoint,
-    load_checkpoint,
-    read_meta,
-    save_checkpoint,
-)
+from compass.train.checkpoint import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
 from compass.train.il import load_base_policy
 from compass.train.residual_env import ResidualNavEnv
 
@@ -151,11 +145,7 @@ def train_residual(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
-    base_ckpt = (
-        latest_checkpoint(base_dir) if not (Path(base_dir) / "meta.json").is_file() else Path(base_dir)
-    )
-    if base_ckpt is None:
-        raise CheckpointError(f"{base_dir}: no base-policy checkpoint (train it with `compass train il`)")
+    base_ckpt, _ = resolve_checkpoint(base_dir, "base", "train it with `compass train il`")
     base = load_base_policy(base_ckpt)
     camera = CameraCfg(base.cfg.image_height, base.cfg.image_width)
     env = ResidualNavEnv(cfg.sim_cfg(camera), base, residual=cfg.residual, depth=cfg.depth_critic)
@@ -271,13 +261,7 @@ class Specialist:
 
 def load_specialist(run_dir: str | Path) -> Specialist:
     """Load a residual-RL run (its base is loaded from the path recorded in the checkpoint)."""
-    path = Path(run_dir)
-    ckpt = path if (path / "meta.json").is_file() else latest_checkpoint(path)
-    if ckpt is None:
-        raise CheckpointError(f"{run_dir}: no checkpoint found (train it with `compass train rl`)")
-    meta = read_meta(ckpt)
-    if meta.get("kind") != "residual":
-        raise CheckpointError(f"{ckpt}: not a residual-RL checkpoint (kind {meta.get('kind')!r})")
+    ckpt, meta = resolve_checkpoint(run_dir, "residual", "train it with `compass train rl`")
     cfg = from_dict(ResidualPPOCfg, meta["config"])
     camera = from_dict(CameraCfg, meta["camera"])
     base = load_base_policy(meta["base"])
