@@ -1,0 +1,1 @@
+"""Datasets: teacher demonstrations and specialist rollouts (HDF5)."""

@@ -1,0 +1,245 @@
+"""Teacher demonstrations: recording (resumable) and loading with schema validation.
+
+File layout (HDF5, one row per control step, episodes stored contiguously):
+
+==================  ==================  ================================================
+dataset             shape / dtype       meaning
+==================  ==================  ================================================
+``rgb``             (T, H, W, 3) uint8  camera image
+``semantics``       (T, H, W) uint8     semantic labels
+``depth``           (T, H, W) float16   z-depth, metres
+``speed``           (T, 3) float32      measured (vx, vy, wz)
+``route``           (T, 10, 4) float32  route segments in the robot frame (see ``route_kind``)
+``route_mask``      (T, 10) bool        valid route segments
+``goal_heading``    (T, 2) float32      (cos, sin) of the goal's relative heading
+``prev_action``     (T, 3) float32      previously *executed* command
+``action``          (T, 3) float32      the teacher's clean command (the label)
+``executed``        (T, 3) float32      the command actually executed (label + noise)
+``path``            (T, 5, 2) float32   next 5 teacher path points, 0.5 m apart, robot frame
+``pose``            (T, 3) float32      (x, y, yaw) in the scene frame
+``goal``            (T, 3) float32      goal pose in the scene frame
+``episode``         (T,) int32          episode index
+``first``           (T,) bool           first step of an episode
+``done``            (T,) bool           last step of an episode
+``route_kind``      (T,) uint8          0 = straight line, 1 = teacher's planned route
+``success``         (T,) bool           the episode ended at the goal (same on all its steps)
+==================  ==================  ================================================
+
+File attributes: ``schema_version``, ``scene``, ``embodiment``, ``seed``, ``config`` (JSON),
+``config_hash``, ``episodes`` (complete episodes written), ``frames``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import torch
+
+from compass.data.episodes import DatasetError, EpisodeWriter, read_validated
+from compass.sim.camera import CameraCfg
+from compass.sim.env import NavVecEnv, SimCfg
+from compass.teacher.controller import Teacher, TeacherCfg
+
+
+def _fields(h: int, w: int) -> dict[str, tuple[tuple[int, ...], type]]:
+    return {
+        "rgb": ((h, w, 3), np.uint8),
+        "semantics": ((h, w), np.uint8),
+        "depth": ((h, w), np.float16),
+        "speed": ((3,), np.float32),
+        "route": ((10, 4), np.float32),
+        "route_mask": ((10,), np.bool_),
+        "goal_heading": ((2,), np.float32),
+        "prev_action": ((3,), np.float32),
+        "action": ((3,), np.float32),
+        "executed": ((3,), np.float32),
+        "path": ((5, 2), np.float32),
+        "pose": ((3,), np.float32),
+        "goal": ((3,), np.float32),
+        "episode": ((), np.int32),
+        "first": ((), np.bool_),
+        "done": ((), np.bool_),
+        "route_kind": ((), np.uint8),
+        "success": ((), np.bool_),
+    }
+
+
+@dataclass(frozen=True)
+class RecordCfg:
+    """What ``record_demos`` records."""
+
+    episodes: int = 200
+    scene: str = "training_mix"
+    embodiment: str = "carter"
+    num_envs: int = 16
+    pool_size: int = 8
+    camera_height: int = 64
+    camera_width: int = 96
+    noise_prob: float = 0.5
+    """Probability that an episode gets action noise injected."""
+    noise_std: float = 0.3
+    """Std of the injected noise as a fraction of each velocity limit (OU process)."""
+    planned_route_prob: float = 0.5
+    """Probability that an episode's route is the teacher's planned route, not the straight line."""
+    keep_failures: bool = False
+    """Keep episodes that did not reach the goal (collisions under noise, time-outs)."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1 or self.num_envs < 1:
+            raise ValueError("episodes and num_envs must be >= 1")
+        if not (0 <= self.noise_prob <= 1 and 0 <= self.planned_route_prob <= 1):
+            raise ValueError("noise_prob and planned_route_prob must be in [0, 1]")
+
+    @property
+    def config_hash(self) -> str:
+        """Hash of everything but the episode count (which a resume may raise)."""
+        d = asdict(self)
+        d.pop("episodes")
+        return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def record_demos(
+    cfg: RecordCfg,
+    out: str | Path,
+    progress: Callable[[int, int], None] | None = None,
+    teacher_cfg: TeacherCfg | None = None,
+) -> Path:
+    """Drive the teacher and write episodes to ``out`` until it holds ``cfg.episodes``.
+
+    Resumable: an existing file with the same config is continued (a partly written
+    episode from a killed run is dropped). Each episode gets action noise with
+    probability ``noise_prob`` (the executed command is noisy, the label is clean) and the
+    planned route instead of the straight one with probability ``planned_route_prob``.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    writer = EpisodeWriter(
+        out,
+        _fields(cfg.camera_height, cfg.camera_width),
+        {
+            "scene": cfg.scene,
+            "embodiment": cfg.embodiment,
+            "seed": cfg.seed,
+            "config": json.dumps(asdict(cfg)),
+        },
+        cfg.config_hash,
+    )
+    try:
+        done_before = writer.episodes
+        if done_before >= cfg.episodes:
+            return out
+        sim = SimCfg(
+            num_envs=cfg.num_envs,
+            scene=cfg.scene,
+            embodiment=cfg.embodiment,
+            pool_size=cfg.pool_size,
+            camera=CameraCfg(cfg.camera_height, cfg.camera_width),
+            seed=cfg.seed + 1000 * done_before,
+            final_observation=False,
+        )
+        env = NavVecEnv(sim)
+        teacher = Teacher(env, teacher_cfg)
+        _run(env, teacher, cfg, writer, progress)
+        env.close()
+    finally:
+        writer.close()
+    return out
+
+
+def _run(
+    env: NavVecEnv,
+    teacher: Teacher,
+    cfg: RecordCfg,
+    writer: EpisodeWriter,
+    progress: Callable[[int, int], None] | None,
+) -> None:
+    rng = np.random.default_rng([cfg.seed, writer.episodes])
+    n = env.num_envs
+    limits = torch.from_numpy(env.embodiment.limits.as_array())
+    obs, _ = env.reset()
+    buffers: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n)]
+    noisy = rng.random(n) < cfg.noise_prob
+    planned = rng.random(n) < cfg.planned_route_prob
+    noise = torch.zeros(n, 3)
+    while writer.episodes < cfg.episodes:
+        clean = teacher.act()
+        path = teacher.path_ahead()
+        route, mask = obs["route"], obs["route_mask"]
+        if planned.any():
+            p_route, p_mask = teacher.planned_route()
+            sel = torch.from_numpy(planned)
+            route = torch.where(sel[:, None, None], p_route, route)
+            mask = torch.where(sel[:, None], p_mask, mask)
+        white = torch.from_numpy(rng.standard_normal((n, 3)).astype(np.float32))
+        noise = 0.85 * noise + 0.5 * cfg.noise_std * white * limits
+        executed = clean + noise * torch.from_numpy(noisy).float()[:, None]
+        executed = env.loco.clip(executed)
+        step = {
+            "rgb": obs["rgb"].numpy(),
+            "semantics": obs["semantics"].numpy(),
+            "depth": obs["depth"].numpy().astype(np.float16),
+            "speed": obs["speed"].numpy(),
+            "route": route.numpy(),
+            "route_mask": mask.numpy(),
+            "goal_heading": obs["goal_heading"].numpy(),
+            "prev_action": obs["prev_action"].numpy(),
+            "action": env.loco.clip(clean).numpy(),
+            "executed": executed.numpy(),
+            "path": path.numpy(),
+            "pose": obs["pose"].numpy(),
+            "goal": obs["goal"].numpy(),
+        }
+        obs, _, term, trunc, info = env.step(executed)
+        done = (term | trunc).numpy()
+        success = info["success"].numpy()
+        for i in range(n):
+            buffers[i].append({k: v[i] for k, v in step.items()})
+            if not done[i]:
+                continue
+            if (success[i] or cfg.keep_failures) and writer.episodes < cfg.episodes:
+                writer.append(_stack_episode(buffers[i], writer.episodes, bool(planned[i]), bool(success[i])))
+                if progress is not None:
+                    progress(writer.episodes, cfg.episodes)
+            buffers[i] = []
+            noisy[i] = rng.random() < cfg.noise_prob
+            planned[i] = rng.random() < cfg.planned_route_prob
+            noise[i] = 0.0
+
+
+def _stack_episode(steps: list[dict[str, np.ndarray]], index: int, planned: bool, success: bool) -> dict:
+    ep = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
+    t = len(steps)
+    ep["episode"] = np.full(t, index, np.int32)
+    ep["first"] = np.arange(t) == 0
+    ep["done"] = np.arange(t) == t - 1
+    ep["route_kind"] = np.full(t, int(planned), np.uint8)
+    ep["success"] = np.full(t, success)
+    return ep
+
+
+def load_demos(
+    path: str | Path, fields: tuple[str, ...] | None = None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a demonstration file into memory after validating its schema.
+
+    Returns (arrays, attributes). Raises ``DatasetError`` with a one-line message for a
+    missing, truncated or foreign file, or one whose datasets have the wrong shape/dtype.
+    """
+    path = Path(path)
+    if path.is_file():
+        try:
+            with h5py.File(path, "r") as f:
+                h, w = f["rgb"].shape[1:3] if "rgb" in f else (0, 0)
+        except OSError:
+            h, w = 0, 0  # read_validated reports the unreadable file
+    else:
+        h, w = 0, 0
+    return read_validated(path, _fields(h, w), fields)

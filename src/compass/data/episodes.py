@@ -1,0 +1,125 @@
+"""Episode-wise HDF5 writing shared by the demonstration and specialist datasets.
+
+Rows are control steps; whole episodes are appended and the ``frames`` / ``episodes``
+attributes are bumped last, so a killed writer leaves a file whose complete episodes are
+intact (the partly written tail is cut off on the next open).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+
+class DatasetError(ValueError):
+    """A dataset file is missing, truncated or has the wrong schema."""
+
+
+Fields = dict[str, tuple[tuple[int, ...], type]]
+
+
+class EpisodeWriter:
+    """Appends whole episodes to an HDF5 file, keeping the attributes consistent."""
+
+    def __init__(self, path: Path, fields: Fields, attrs: dict[str, Any], config_hash: str):
+        self.path = path
+        self.fields = fields
+        fresh = not path.exists()
+        self.file = h5py.File(path, "a")
+        if fresh:
+            for name, (shape, dtype) in fields.items():
+                image = len(shape) >= 2
+                self.file.create_dataset(
+                    name,
+                    shape=(0, *shape),
+                    maxshape=(None, *shape),
+                    dtype=dtype,
+                    chunks=(64 if image else 4096, *shape),
+                    compression="gzip" if image else None,
+                    compression_opts=1 if image else None,
+                )
+            a = self.file.attrs
+            a["schema_version"] = SCHEMA_VERSION
+            for key, value in attrs.items():
+                a[key] = value
+            a["config_hash"] = config_hash
+            a["episodes"], a["frames"] = 0, 0
+        else:
+            if self.file.attrs.get("config_hash") != config_hash:
+                self.file.close()
+                raise DatasetError(f"{path}: recorded with a different config; use a new --out or --force")
+            frames = int(self.file.attrs["frames"])
+            for name in self.fields:
+                if self.file[name].shape[0] != frames:
+                    self.file[name].resize(frames, axis=0)
+
+    @property
+    def episodes(self) -> int:
+        """Complete episodes in the file."""
+        return int(self.file.attrs["episodes"])
+
+    def append(self, episode: dict[str, np.ndarray]) -> None:
+        """Write one episode and bump the counters (the counters are written last)."""
+        n = len(next(iter(episode.values())))
+        start = int(self.file.attrs["frames"])
+        for name in self.fields:
+            ds = self.file[name]
+            ds.resize(start + n, axis=0)
+            ds[start:] = episode[name]
+        self.file.attrs["frames"] = start + n
+        self.file.attrs["episodes"] = self.episodes + 1
+        self.file.flush()
+
+    def close(self) -> None:
+        """Close the file."""
+        self.file.close()
+
+
+def read_validated(
+    path: Path, spec: Fields, names: tuple[str, ...] | None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read ``names`` (default all of ``spec``) after checking schema, shapes and dtypes."""
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as err:
+        raise DatasetError(f"{path}: not a readable HDF5 file (truncated or corrupt?): {err}") from err
+    with f:
+        attrs = dict(f.attrs)
+        if attrs.get("schema_version") != SCHEMA_VERSION:
+            raise DatasetError(
+                f"{path}: schema_version {attrs.get('schema_version')!r}, expected {SCHEMA_VERSION}"
+            )
+        for key in ("frames", "episodes", "config"):
+            if key not in attrs:
+                raise DatasetError(f"{path}: missing attribute '{key}'")
+        frames = int(attrs["frames"])
+        out = {}
+        for name in names or tuple(spec):
+            if name not in spec:
+                raise DatasetError(f"{path}: unknown field '{name}'")
+            if name not in f:
+                raise DatasetError(f"{path}: missing dataset '{name}'")
+            ds = f[name]
+            shape, dtype = spec[name]
+            if ds.shape[1:] != shape or ds.dtype != np.dtype(dtype):
+                raise DatasetError(
+                    f"{path}: dataset '{name}' is {ds.dtype}{list(ds.shape[1:])}, expected {np.dtype(dtype)}{list(shape)}"
+                )
+            if ds.shape[0] < frames:
+                raise DatasetError(
+                    f"{path}: dataset '{name}' has {ds.shape[0]} rows, attributes say {frames}"
+                )
+            try:
+                out[name] = ds[:frames]
+            except OSError as err:
+                raise DatasetError(
+                    f"{path}: dataset '{name}' is unreadable (truncated file?): {err}"
+                ) from err
+    return out, attrs

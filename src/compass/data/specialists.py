@@ -1,0 +1,145 @@
+"""Specialist rollouts for distillation: p_hat, the specialist's Gaussian, outcome flags.
+
+HDF5 layout (one row per control step, episodes contiguous; see ``compass.data.episodes``):
+``p_hat`` (T, P+2) float32, ``action`` (T, 3) the specialist's deterministic command
+(base + residual mean, m/s and rad/s), ``action_std`` (T, 3) its std, ``episode`` (T,) int32,
+``done`` (T,) bool, ``success`` and ``fall`` (T,) bool (the episode's outcome, on all its
+rows). Attributes: ``embodiment``, ``scene``, ``seed``, ``specialist``, ``base``, ``config``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from compass.data.episodes import EpisodeWriter, Fields, read_validated
+from compass.train.residual_env import ResidualNavEnv
+
+
+@dataclass(frozen=True)
+class SpecialistRecordCfg:
+    """What to record from one specialist."""
+
+    episodes: int = 256
+    scene: str = "training_mix"
+    num_envs: int = 32
+    pool_size: int = 16
+    seed: int = 500
+
+    @property
+    def config_hash(self) -> str:
+        """Hash of everything but the episode count."""
+        d = asdict(self)
+        d.pop("episodes")
+        return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def specialist_fields(p_hat_dim: int) -> Fields:
+    """The dataset spec for a given p_hat size."""
+    return {
+        "p_hat": ((p_hat_dim,), np.float32),
+        "action": ((3,), np.float32),
+        "action_std": ((3,), np.float32),
+        "episode": ((), np.int32),
+        "done": ((), np.bool_),
+        "success": ((), np.bool_),
+        "fall": ((), np.bool_),
+    }
+
+
+def record_specialist(
+    run_dir: str | Path,
+    out: str | Path,
+    cfg: SpecialistRecordCfg,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Roll out a specialist (deterministic mean) and write its episodes (resumable)."""
+    from compass.sim.env import SimCfg
+    from compass.train.residual_rl import load_specialist
+
+    spec = load_specialist(run_dir)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    p_dim = spec.base.cfg.policy_dim + 2
+    writer = EpisodeWriter(
+        out,
+        specialist_fields(p_dim),
+        {
+            "embodiment": spec.cfg.embodiment,
+            "scene": cfg.scene,
+            "seed": cfg.seed,
+            "specialist": str(Path(run_dir).resolve()),
+            "config": json.dumps(asdict(cfg)),
+        },
+        cfg.config_hash,
+    )
+    try:
+        if writer.episodes >= cfg.episodes:
+            return out
+        sim = SimCfg(
+            num_envs=cfg.num_envs,
+            scene=cfg.scene,
+            embodiment=spec.cfg.embodiment,
+            pool_size=cfg.pool_size,
+            camera=spec.camera,
+            seed=cfg.seed + 1000 * writer.episodes,
+            final_observation=False,
+        )
+        env = ResidualNavEnv(sim, spec.base, residual=spec.cfg.residual)
+        n = env.num_envs
+        buffers: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n)]
+        with torch.inference_mode():
+            while writer.episodes < cfg.episodes:
+                obs = env.get_observations()
+                residual = spec.actor(obs)
+                spec.actor(obs, stochastic_output=True)
+                std = spec.actor.output_std
+                action = env.composite_action(residual)
+                step = {"p_hat": obs["policy"].numpy(), "action": action.numpy(), "action_std": std.numpy()}
+                _, _, dones, extras = env.step(residual)
+                info = extras["infos"]
+                for i in range(n):
+                    buffers[i].append({k: v[i].copy() for k, v in step.items()})
+                    if not bool(dones[i]):
+                        continue
+                    if writer.episodes < cfg.episodes:
+                        writer.append(_episode(buffers[i], writer.episodes, bool(info["success"][i]), bool(info["fall"][i])))
+                        if progress is not None:
+                            progress(writer.episodes, cfg.episodes)
+                    buffers[i] = []
+        env.sim.close()
+    finally:
+        writer.close()
+    return out
+
+
+def _episode(steps: list[dict[str, np.ndarray]], index: int, success: bool, fall: bool) -> dict[str, np.ndarray]:
+    ep = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
+    t = len(steps)
+    ep["episode"] = np.full(t, index, np.int32)
+    ep["done"] = np.arange(t) == t - 1
+    ep["success"] = np.full(t, success)
+    ep["fall"] = np.full(t, fall)
+    return ep
+
+
+def load_specialist_data(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read and validate one specialist dataset."""
+    import h5py
+
+    path = Path(path)
+    p_dim = 0
+    if path.is_file():
+        try:
+            with h5py.File(path, "r") as f:
+                p_dim = int(f["p_hat"].shape[1]) if "p_hat" in f else 0
+        except OSError:
+            pass
+    return read_validated(path, specialist_fields(p_dim), None)
