@@ -42,7 +42,8 @@ import h5py
 import numpy as np
 import torch
 
-from compass.data.episodes import DatasetError, EpisodeWriter, read_validated
+from compass.data.episodes import DatasetError as DatasetError  # re-exported for callers
+from compass.data.episodes import EpisodeWriter, read_validated
 from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv, SimCfg
 from compass.teacher.controller import Teacher, TeacherCfg

@@ -110,7 +110,11 @@ def record_specialist(
                     if not bool(dones[i]):
                         continue
                     if writer.episodes < cfg.episodes:
-                        writer.append(_episode(buffers[i], writer.episodes, bool(info["success"][i]), bool(info["fall"][i])))
+                        writer.append(
+                            _episode(
+                                buffers[i], writer.episodes, bool(info["success"][i]), bool(info["fall"][i])
+                            )
+                        )
                         if progress is not None:
                             progress(writer.episodes, cfg.episodes)
                     buffers[i] = []
@@ -120,7 +124,9 @@ def record_specialist(
     return out
 
 
-def _episode(steps: list[dict[str, np.ndarray]], index: int, success: bool, fall: bool) -> dict[str, np.ndarray]:
+def _episode(
+    steps: list[dict[str, np.ndarray]], index: int, success: bool, fall: bool
+) -> dict[str, np.ndarray]:
     ep = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
     t = len(steps)
     ep["episode"] = np.full(t, index, np.int32)
