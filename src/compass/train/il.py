@@ -86,6 +86,11 @@ class SequenceData:
         return {k: v[idx] for k, v in self.t.items()}
 
 
+def frame(batch: dict[str, torch.Tensor], k: int) -> dict[str, torch.Tensor]:
+    """Step ``k`` of a (B, T, ...) batch as a (B, ...) observation mapping."""
+    return {key: value[:, k] for key, value in batch.items()}
+
+
 def sequence_losses(
     model: BaseNavigator, batch: dict[str, torch.Tensor], cfg: ILCfg, sample: bool = True
 ) -> dict[str, torch.Tensor]:
@@ -99,15 +104,7 @@ def sequence_losses(
     logits_last = None
     decode_at = {t - 1 - i * max(1, t // cfg.semantic_steps) for i in range(cfg.semantic_steps)}
     for k in range(t):
-        step = model.step(
-            state,
-            batch["rgb"][:, k],
-            batch["speed"][:, k],
-            batch["route"][:, k],
-            batch["route_mask"][:, k],
-            batch["prev_action"][:, k],
-            sample=sample,
-        )
+        step = model.step_obs(state, frame(batch, k), sample=sample)
         state = step.state
         totals["action"] = totals["action"] + (step.action - batch["action"][:, k]).abs().sum(-1).mean()
         totals["path"] = totals["path"] + ((step.path - batch["path"][:, k]) ** 2).sum((-1, -2)).mean()

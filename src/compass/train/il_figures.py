@@ -26,6 +26,8 @@ def write_figures(model: BaseNavigator, data: SequenceData, out_dir: Path, conte
     The imagination row observes the first ``context`` frames, then rolls the prior forward
     with the recorded actions only (no images) and decodes what it expects to see.
     """
+    from compass.train.il import frame
+
     model.eval()
     batch = data.sample(1, torch.Generator().manual_seed(7))
     t = batch["rgb"].shape[1]
@@ -34,14 +36,7 @@ def write_figures(model: BaseNavigator, data: SequenceData, out_dir: Path, conte
     imag: list[np.ndarray | None] = []
     imagined = None
     for k in range(t):
-        step = model.step(
-            state,
-            batch["rgb"][:, k],
-            batch["speed"][:, k],
-            batch["route"][:, k],
-            batch["route_mask"][:, k],
-            batch["prev_action"][:, k],
-        )
+        step = model.step_obs(state, frame(batch, k))
         state = step.state
         post.append(model.decode_semantics(state).argmax(1)[0].numpy())
         if k == context - 1:
