@@ -16,7 +16,7 @@ from typing import NoReturn
 import torch
 
 from compass import __version__
-from compass.config import ConfigError
+from compass.config import ConfigError, override
 from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv, SimCfg
 from compass.sim.viz import (
@@ -168,6 +168,7 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, iterations=args.iterations)
     if args.scene is not None:
         cfg = dataclasses.replace(cfg, scene=args.scene)
+    cfg = override(cfg, args.set)
     run = train_residual(args.base, args.out, cfg)
     print(f"trained {'RL-from-scratch' if args.scratch else 'residual'} policy in {run}")
     return 0
@@ -218,6 +219,61 @@ def cmd_eval(args: argparse.Namespace) -> int:
     print(format_table(report))
     if out is not None:
         print(f"wrote {out}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``compass export``: a base, specialist or generalist run folder to ONNX."""
+    from compass.export import export_onnx
+
+    out = export_onnx(args.policy, args.out, args.embodiment, opset=args.opset)
+    from compass.runtime import Navigator
+
+    info = Navigator(out, args.embodiment).info
+    print(
+        f"wrote {out}: {info.kind} for {info.embodiment}, image {info.image[0]}x{info.image[1]}, opset {args.opset}"
+    )
+    return 0
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    """``compass play``: drive the simulator only through ``compass.runtime.Navigator``."""
+    from compass.eval.evaluate import evaluate, format_table
+    from compass.eval.play import NavigatorPolicy, model_camera
+
+    video = Path(args.out) if args.out else None
+    if video is not None:
+        _check_suffix(video, VIDEO_SUFFIXES, "the video")
+    model = Path(args.model)
+    if not model.is_file():
+        raise ValueError(f"{model}: no such model file (export one with `compass export`)")
+    camera = CameraCfg(*model_camera(model))
+    kwargs = {"goal_tolerance": args.goal_tolerance}
+
+    def factory(env: NavVecEnv) -> NavigatorPolicy:
+        return NavigatorPolicy(env, model, **kwargs)
+
+    if args.trials > 0:
+        report = evaluate(
+            factory,
+            f"onnx:{model.name}",
+            args.embodiment,
+            [args.scene],
+            args.trials,
+            out=Path(args.json) if args.json else None,
+            num_envs=args.num_envs,
+            seed=args.seed,
+            camera=camera,
+        )
+        print(format_table(report))
+    if video is not None:
+        cfg = SimCfg(num_envs=1, embodiment=args.embodiment, scene=args.scene, camera=camera, seed=args.seed)
+        env = NavVecEnv(cfg)
+        try:
+            record_video(env, factory(env), args.steps, video)
+        finally:
+            env.close()
+        print(f"wrote {video} ({args.steps} frames)")
     return 0
 
 
@@ -289,6 +345,13 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--scratch", action="store_true", help="RL from scratch: no base action")
     rl.add_argument("--depth-critic", action="store_true", help="critic on the privileged depth image")
     rl.add_argument("--curriculum", action="store_true", help="goal-distance curriculum")
+    rl.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any ResidualPPOCfg field, e.g. --set learning_rate=3e-4 --set schedule=fixed",
+    )
     rl.set_defaults(handler=cmd_train_rl)
 
     rec = commands.add_parser("record", help="stage 3: roll out a specialist for distillation")
@@ -320,6 +383,28 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=1000)
     ev.add_argument("--out", default=None, help="write the JSON result file here")
     ev.set_defaults(handler=cmd_eval)
+
+    ex = commands.add_parser("export", help="export a base / specialist / generalist to ONNX")
+    ex.add_argument("--policy", required=True, help="a base, specialist or generalist run folder")
+    ex.add_argument("--embodiment", default=None, help="robot (name or YAML); needed for a generalist")
+    ex.add_argument("--out", required=True, help="output .onnx file")
+    ex.add_argument("--opset", type=int, default=17)
+    ex.set_defaults(handler=cmd_export)
+
+    play = commands.add_parser("play", help="drive the simulator through the ONNX runtime (Navigator)")
+    play.add_argument("--model", required=True, help="an exported .onnx model")
+    play.add_argument("--embodiment", default="carter")
+    play.add_argument("--scene", default="warehouse_multi_rack")
+    play.add_argument("--out", default=None, help="write a video (.mp4/.gif) of one robot here")
+    play.add_argument("--steps", type=int, default=300, help="video length in control steps")
+    play.add_argument("--trials", type=int, default=64, help="episodes for SR / WTT (0: video only)")
+    play.add_argument("--num-envs", type=int, default=16)
+    play.add_argument("--seed", type=int, default=1000)
+    play.add_argument("--json", default=None, help="write the evaluation JSON here")
+    play.add_argument(
+        "--goal-tolerance", type=float, default=None, help="Navigator stops within this distance (m)"
+    )
+    play.set_defaults(handler=cmd_play)
     return parser
 
 

@@ -112,6 +112,22 @@ def from_dict(cls: type[T], data: Any, where: str | None = None) -> T:
         raise ConfigError(f"{where}: {err}") from err
 
 
+def override(cfg: T, assignments: list[str] | tuple[str, ...]) -> T:
+    """Apply ``KEY=VALUE`` overrides (values parsed as YAML) to a config, validated like a file."""
+    data = to_dict(cfg)
+    for item in assignments:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"override '{item}': expected KEY=VALUE")
+        if key not in data:
+            raise ConfigError(f"override '{item}': unknown field '{key}' (known: {', '.join(data)})")
+        try:
+            data[key] = yaml.safe_load(raw)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"override '{item}': malformed value") from err
+    return from_dict(type(cfg), data)
+
+
 def to_dict(cfg: Any) -> Any:
     """Turn a (nested) dataclass config into plain YAML-serialisable data."""
     if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):

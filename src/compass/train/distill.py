@@ -120,7 +120,7 @@ def train_distill(
         loss.backward()
         opt.step()
         sched.step()
-        bar.set_postfix(loss=f"{float(loss):.4f}")
+        bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
     meta = {
         "kind": "generalist",
         "config": to_dict(cfg),

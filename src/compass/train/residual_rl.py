@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -54,6 +54,8 @@ class ResidualPPOCfg:
     scratch_init_std: float = 0.5
     """Initial std when learning from scratch (no base to refine, so more exploration)."""
     learning_rate: float = 1e-4
+    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    """rsl_rl learning-rate schedule: adaptive (KL-targeted) or fixed."""
     desired_kl: float = 0.01
     clip_param: float = 0.2
     num_learning_epochs: int = 5
@@ -121,7 +123,7 @@ def make_ppo(env: ResidualNavEnv, actor: nn.Module, critic: nn.Module, cfg: Resi
         entropy_coef=cfg.entropy_coef,
         learning_rate=cfg.learning_rate,
         max_grad_norm=cfg.max_grad_norm,
-        schedule="adaptive",
+        schedule=cfg.schedule,
         desired_kl=cfg.desired_kl,
     )
 

@@ -1,0 +1,311 @@
+"""``Navigator``: an exported policy on ONNX Runtime behind a validated, never-raising ``step``."""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from compass.sim.embodiments import Embodiment, get_embodiment
+
+FORMAT = "compass-nav/onnx-1"
+MAX_POSITION_M = 1.0e4
+"""Poses farther than this from the frame origin are treated as corrupt."""
+
+
+class Status(StrEnum):
+    """Why a command is what it is."""
+
+    OK = "ok"
+    GOAL_REACHED = "goal_reached"
+    NO_GOAL = "no_goal"
+    INVALID_INPUT = "invalid_input"
+    STALE = "stale"
+    MODEL_ERROR = "model_error"
+
+
+@dataclass(frozen=True)
+class Command:
+    """A velocity command (vx m/s, vy m/s, wz rad/s) and the reason for it."""
+
+    vx: float
+    vy: float
+    wz: float
+    status: Status = Status.OK
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """True when the policy produced this command from valid inputs."""
+        return self.status is Status.OK
+
+    @property
+    def is_zero(self) -> bool:
+        """True for a stop command."""
+        return self.vx == 0.0 and self.vy == 0.0 and self.wz == 0.0
+
+    def as_array(self) -> np.ndarray:
+        """(3,) float32 (vx, vy, wz)."""
+        return np.array([self.vx, self.vy, self.wz], dtype=np.float32)
+
+    @staticmethod
+    def stop(status: Status, reason: str) -> Command:
+        """A zero-velocity command with its reason."""
+        return Command(0.0, 0.0, 0.0, status, reason)
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """What an exported model is (from its ``compass`` ONNX metadata)."""
+
+    kind: str
+    embodiment: str
+    image: tuple[int, int]
+    deter_dim: int
+    stoch_dim: int
+    route_segments: int
+    segment_length_m: float
+    control_hz: float
+    embedding: tuple[float, ...] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @staticmethod
+    def from_metadata(text: str, where: str) -> ModelInfo:
+        """Parse the metadata JSON, with a one-line error naming the file."""
+        try:
+            data = json.loads(text)
+            if data.get("format") != FORMAT:
+                raise ValueError(f"format {data.get('format')!r}, expected {FORMAT!r}")
+            emb = data.get("embedding")
+            return ModelInfo(
+                kind=str(data["kind"]),
+                embodiment=str(data["embodiment"]),
+                image=(int(data["image"][0]), int(data["image"][1])),
+                deter_dim=int(data["deter_dim"]),
+                stoch_dim=int(data["stoch_dim"]),
+                route_segments=int(data["route_segments"]),
+                segment_length_m=float(data["segment_length_m"]),
+                control_hz=float(data["control_hz"]),
+                embedding=tuple(float(v) for v in emb) if emb is not None else None,
+                extra=data,
+            )
+        except (ValueError, KeyError, TypeError, IndexError) as err:
+            raise ValueError(f"{where}: not a compass-nav export ({err})") from err
+
+
+def straight_route(
+    pose: np.ndarray, goal: np.ndarray, segments: int, segment_length: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Straight route to ``goal`` in the robot frame: (S, 4) segments and (S,) mask (as the simulator)."""
+    dx, dy = float(goal[0] - pose[0]), float(goal[1] - pose[1])
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    local = np.array([c * dx + s * dy, -s * dx + c * dy], dtype=np.float32)
+    length = float(np.linalg.norm(local))
+    direction = local / max(length, 1e-6)
+    k = np.arange(segments, dtype=np.float32)
+    a = np.minimum(k * segment_length, length)
+    b = np.minimum((k + 1) * segment_length, length)
+    mask = k * segment_length < length
+    route = np.concatenate([direction[None] * a[:, None], direction[None] * b[:, None]], axis=1)
+    return (route * mask[:, None]).astype(np.float32), mask
+
+
+def _vector(value: Any, name: str, bound: float) -> tuple[np.ndarray | None, str]:
+    """(3,) finite float vector with |x| <= bound, or (None, reason)."""
+    if isinstance(value, str | bytes) or value is None:
+        return None, f"{name}: expected 3 numbers, got {type(value).__name__}"
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        return None, f"{name}: expected 3 numbers, got {type(value).__name__}"
+    if arr.shape != (3,):
+        return None, f"{name}: expected shape (3,), got {arr.shape}"
+    if not np.isfinite(arr).all():
+        return None, f"{name}: contains NaN or Inf"
+    if np.abs(arr).max() > bound:
+        return None, f"{name}: {arr.tolist()} out of range (|x| <= {bound:g})"
+    return arr, ""
+
+
+class Navigator:
+    """Closed-loop navigation with an exported policy (``compass export``) on ONNX Runtime.
+
+    ``embodiment`` is a built-in name, a YAML path or an ``Embodiment``; default: the one the
+    model was exported for. Specialists and generalists only run on the robot they were
+    exported for; the base runs on any. Commands are clipped to the robot's velocity limits.
+
+    ``max_gap_s``: a step more than this after the previous one is stale (the world model's
+    memory no longer matches the scene): it returns a stop and resets the recurrent state.
+    ``clock`` (e.g. ``time.monotonic``, same clock as the stamps) with ``max_age_s`` also
+    rejects inputs older than that. ``goal_tolerance`` (m), if set, stops the robot inside it.
+    """
+
+    def __init__(
+        self,
+        model_path: str | Path,
+        embodiment: str | Path | Embodiment | None = None,
+        *,
+        threads: int = 1,
+        max_gap_s: float = 0.5,
+        clock: Callable[[], float] | None = None,
+        max_age_s: float = 0.5,
+        goal_tolerance: float | None = None,
+    ):
+        import onnxruntime as ort
+
+        path = Path(model_path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such model file (export one with `compass export`)")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as err:  # onnxruntime raises its own exception types
+            raise ValueError(f"{path}: cannot load the ONNX model ({err})") from err
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if "compass" not in meta:
+            raise ValueError(f"{path}: not a compass-nav export (no 'compass' metadata)")
+        self.info = ModelInfo.from_metadata(meta["compass"], str(path))
+        if embodiment is None:
+            embodiment = self.info.embodiment
+        emb = embodiment if isinstance(embodiment, Embodiment) else get_embodiment(embodiment)
+        if self.info.kind != "base" and emb.name != self.info.embodiment:
+            raise ValueError(
+                f"{path}: this {self.info.kind} was exported for '{self.info.embodiment}', not '{emb.name}' "
+                f"(re-export it with --embodiment {emb.name})"
+            )
+        self.embodiment = emb
+        lim = emb.limits
+        self.low = np.array([lim.vx_min, -lim.vy_max, -lim.wz_max], dtype=np.float32)
+        self.high = lim.as_array()
+        self.speed_bound = float(2.0 * np.abs(np.concatenate([self.low, self.high])).max() + 0.5)
+        self.max_gap_s, self.max_age_s = float(max_gap_s), float(max_age_s)
+        self.clock = clock
+        self.goal_tolerance = goal_tolerance
+        self.input_names = {i.name for i in self.session.get_inputs()}
+        self.goal: np.ndarray | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the recurrent state, the previous command and the last timestamp."""
+        self.h = np.zeros((1, self.info.deter_dim), dtype=np.float32)
+        self.z = np.zeros((1, self.info.stoch_dim), dtype=np.float32)
+        self.prev_action = np.zeros((1, 3), dtype=np.float32)
+        self.last_stamp: float | None = None
+
+    def set_goal(self, pose: Any) -> None:
+        """New goal (x m, y m, yaw rad) in the robot pose's frame; resets the recurrent state.
+
+        An invalid goal clears the current one (the robot stops) and raises ``ValueError``.
+        """
+        goal, reason = _vector(pose, "goal", MAX_POSITION_M)
+        self.reset()
+        if goal is None:
+            self.goal = None
+            raise ValueError(reason)
+        self.goal = goal
+
+    def clear_goal(self) -> None:
+        """Drop the goal: ``step`` returns stop commands until a new one is set."""
+        self.goal = None
+        self.reset()
+
+    def _stop(self, status: Status, reason: str) -> Command:
+        self.prev_action[:] = 0.0  # what the robot is told to do is what the model sees next
+        return Command.stop(status, reason)
+
+    def _image(self, rgb: Any) -> tuple[np.ndarray | None, str]:
+        hh, ww = self.info.image
+        if not isinstance(rgb, np.ndarray):
+            return None, f"rgb: expected a numpy array, got {type(rgb).__name__}"
+        if rgb.shape != (hh, ww, 3):
+            return None, f"rgb: expected shape ({hh}, {ww}, 3), got {rgb.shape}"
+        if rgb.dtype == np.uint8:
+            return rgb[None], ""
+        if rgb.dtype.kind != "f":
+            return None, f"rgb: expected uint8 or float in [0, 1], got {rgb.dtype}"
+        if not np.isfinite(rgb).all():
+            return None, "rgb: contains NaN or Inf"
+        if rgb.min() < 0.0 or rgb.max() > 1.0:
+            return None, "rgb: float image outside [0, 1]"
+        return (rgb * 255.0 + 0.5).astype(np.uint8)[None], ""
+
+    def _stamp(self, stamp: Any) -> tuple[float | None, str]:
+        if isinstance(stamp, bool) or not isinstance(stamp, numbers.Real):
+            return None, f"stamp: expected seconds as a number, got {type(stamp).__name__}"
+        t = float(stamp)
+        if not math.isfinite(t):
+            return None, "stamp: NaN or Inf"
+        if self.last_stamp is not None and t <= self.last_stamp:
+            return None, f"stamp: {t:.3f} s is not after the previous step's {self.last_stamp:.3f} s"
+        if self.clock is not None:
+            age = float(self.clock()) - t
+            if age > self.max_age_s:
+                return None, f"stale: the inputs are {age:.3f} s old (> {self.max_age_s:g} s)"
+        return t, ""
+
+    def step(self, rgb: Any, speed: Any, robot_pose: Any, stamp: Any) -> Command:
+        """One control step: camera image, measured body velocity, pose (x, y, yaw), time (s)."""
+        try:
+            return self._step(rgb, speed, robot_pose, stamp)
+        except Exception as err:  # the contract: never raise, stop instead
+            self.reset()
+            return self._stop(Status.MODEL_ERROR, f"internal error: {type(err).__name__}: {err}")
+
+    def _step(self, rgb: Any, speed: Any, robot_pose: Any, stamp: Any) -> Command:
+        if self.goal is None:
+            return self._stop(Status.NO_GOAL, "no goal: call set_goal first")
+        t, why = self._stamp(stamp)
+        if t is None:
+            status = Status.STALE if why.startswith("stale") else Status.INVALID_INPUT
+            return self._stop(status, why)
+        image, why = self._image(rgb)
+        if image is None:
+            return self._stop(Status.INVALID_INPUT, why)
+        vel, why = _vector(speed, "speed", self.speed_bound)
+        if vel is None:
+            return self._stop(Status.INVALID_INPUT, why)
+        pose, why = _vector(robot_pose, "robot_pose", MAX_POSITION_M)
+        if pose is None:
+            return self._stop(Status.INVALID_INPUT, why)
+        if self.last_stamp is not None and t - self.last_stamp > self.max_gap_s:
+            gap = t - self.last_stamp
+            self.reset()
+            self.last_stamp = t
+            return self._stop(Status.STALE, f"stale: {gap:.3f} s since the previous step; state reset")
+        distance = float(np.hypot(*(self.goal[:2] - pose[:2])))
+        route, mask = straight_route(pose, self.goal, self.info.route_segments, self.info.segment_length_m)
+        rel = float(self.goal[2] - pose[2])
+        feeds = {
+            "rgb": image,
+            "speed": vel.astype(np.float32)[None],
+            "route": route[None],
+            "route_mask": mask[None],
+            "goal_heading": np.array([[math.cos(rel), math.sin(rel)]], dtype=np.float32),
+            "prev_action": self.prev_action,
+            "h": self.h,
+            "z": self.z,
+        }
+        if self.info.embedding is not None:
+            feeds["embedding"] = np.asarray([self.info.embedding], dtype=np.float32)
+        action, h, z = self.session.run(
+            ["action", "h_out", "z_out"], {k: v for k, v in feeds.items() if k in self.input_names}
+        )
+        if not (np.isfinite(action).all() and np.isfinite(h).all() and np.isfinite(z).all()):
+            self.reset()
+            return self._stop(Status.MODEL_ERROR, "model output is not finite; state reset")
+        self.h, self.z, self.last_stamp = h, z, t
+        command = np.clip(action[0], self.low, self.high).astype(np.float32)
+        if self.goal_tolerance is not None and distance < self.goal_tolerance:
+            return self._stop(Status.GOAL_REACHED, f"goal reached ({distance:.2f} m)")
+        self.prev_action = command[None].copy()
+        return Command(float(command[0]), float(command[1]), float(command[2]))
