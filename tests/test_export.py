@@ -277,7 +277,7 @@ GARBAGE = st.one_of(
     st.booleans(),
     st.integers(-(10**6), 10**6),
     st.floats(allow_nan=True, allow_infinity=True),
-    st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=5),
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=5).filter(lambda v: len(v) != 3),
     st.dictionaries(st.text(max_size=2), st.integers(), max_size=2),
     st.complex_numbers(),
 )

@@ -37,7 +37,7 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
         report = json.loads((root / "results" / f"base_{emb}.json").read_text())
         assert f"| {emb} | base |" in out
         assert report["embodiment"] == emb and report["policy"] == "base"
-        assert [r["scene"] for r in report["results"]] == list(cfg.eval.scenes)
+        assert [r["scene"] for r in report["results"]] == [*cfg.eval.scenes, "hospital"]
         for r in report["results"]:
             assert r["trials"] == cfg.eval.trials
             assert {"sr", "wtt", "collision_rate", "fall_rate", "timeout_rate"} <= set(r)
@@ -50,18 +50,20 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     assert {"base", "specialist", "generalist-physical", "generalist-onehot"} <= models
     assert all({"model", "embodiment", "scene", "sr", "wtt"} <= set(c) for c in cells)
     assert (root / "results" / "base_h1.csv").read_text().startswith("scene,embodiment,trial,success")
-    assert "Not yet available" in out
+    assert "hospital (held out)" in out and "hospital SR" in table
+    for model, emb in cfg.videos:
+        assert (root / "benchmark" / "videos" / f"{model}_{emb}.mp4").stat().st_size > 0
     # a rerun skips every finished stage
     assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert out.count("done, skipping") == 8
+    assert out.count("done, skipping") == 10
     for kind in ("physical", "onehot"):
         for emb in cfg.eval.embodiments:
             g = json.loads((root / "results" / f"generalist-{kind}_{emb}.json").read_text())
             assert g["policy"] == f"generalist-{kind}"
             assert f"| {emb} | generalist-{kind} |" in out
     spec = json.loads((root / "results" / "specialist_h1.json").read_text())
-    assert spec["policy"] == "specialist" and len(spec["results"]) == len(cfg.eval.scenes)
+    assert spec["policy"] == "specialist" and len(spec["results"]) == len(cfg.eval.scenes) + 1
     assert "| h1 | specialist |" in out
     # --force redoes that stage only (and what follows it)
     before = (root / "il" / "latest").read_text()
@@ -70,3 +72,62 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     assert "eval_base: running" in out and "il: done, skipping" in out
     assert "rl: done, skipping" in out and "eval_specialists: done, skipping" in out
     assert (root / "il" / "latest").read_text() == before
+
+    # compass benchmark reuses the evaluated cells and writes the report elsewhere
+    report_dir = tmp_path / "report"
+    assert main(["benchmark", "--preset", "quick", "--runs", str(root), "--out", str(report_dir)]) == 0
+    out = capsys.readouterr().out
+    assert "benchmark: eval" not in out  # every cell was there already
+    assert (report_dir / "table.md").read_text() == (root / "benchmark" / "table.md").read_text()
+    assert (report_dir / "base_h1.csv").is_file() and list((report_dir / "videos").glob("*.mp4"))
+    # the ablations stage (opt-in) trains and evaluates the Table 2-3 variants
+    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--ablations"]) == 0
+    out = capsys.readouterr().out
+    assert "ablations: running" in out and out.count("done, skipping") == 9
+    table = (root / "ablations" / "table.md").read_text()
+    for label in (
+        "curriculum",
+        "depth critic",
+        "warehouse only",
+        "MSE on the mean",
+        "successful episodes only",
+    ):
+        assert label in table
+    assert "–" not in table.split("### Distillation")[0].split("\n", 4)[-1]  # every RL cell measured
+    rl_cfg = json.loads(
+        (root / "ablations" / "rl_warehouse_only" / "checkpoints" / "step_0000003" / "meta.json").read_text()
+    )
+    assert rl_cfg["config"]["scene"] == "warehouse_mix"
+
+
+def test_evaluate_cell_adds_only_missing_scenes(tmp_path: Path) -> None:
+    from compass.data.demos import record_demos
+    from compass.pipeline import cell_done, evaluate_cell
+    from compass.sim.camera import CameraCfg
+    from compass.train.il import ILCfg, train_il
+    from test_stage1 import RECORD, TINY
+
+    il = train_il(
+        record_demos(RECORD, tmp_path / "demos.h5"),
+        tmp_path / "il",
+        ILCfg(model=TINY, steps=2, batch_size=2, seq_len=4, eval_every=2, checkpoint_every=2),
+        show_progress=False,
+    )
+    base = get_preset("quick")
+    cfg = replace(
+        base,
+        il=replace(base.il, model=TINY),
+        eval=replace(base.eval, trials=2, num_envs=2, scenes=("office",), held_out_scenes=()),
+    )
+    assert CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width) == CameraCfg(32, 48)
+    out = tmp_path / "results" / "base_h1.json"
+    evaluate_cell(cfg, il, "h1", out)
+    first = json.loads(out.read_text())["results"]
+    assert [r["scene"] for r in first] == ["office"]
+    wider = replace(cfg, eval=replace(cfg.eval, held_out_scenes=("hospital",)))
+    assert cell_done(cfg, out) and not cell_done(wider, out)
+    evaluate_cell(wider, il, "h1", out)
+    merged = json.loads(out.read_text())["results"]
+    assert [r["scene"] for r in merged] == ["office", "hospital"] and merged[0] == first[0]
+    rows = out.with_suffix(".csv").read_text().splitlines()
+    assert len(rows) == 1 + 4 and sum(r.startswith("hospital,") for r in rows) == 2

@@ -7,6 +7,7 @@ line ``compass: error: <message>`` on stderr with exit status 2, and no output f
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import sys
 from collections.abc import Sequence
@@ -98,7 +99,21 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     from compass.presets import get_preset
 
     cfg = get_preset(args.preset)
+    if args.ablations:
+        cfg = dataclasses.replace(cfg, ablations=True)
     run_pipeline(cfg, Path(args.root) / cfg.name if args.root else Path("runs") / cfg.name, force=args.force)
+    return 0
+
+
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    """``compass benchmark``: evaluate every trained model of a pipeline run; Table 1 report."""
+    from compass.pipeline import run_benchmark
+    from compass.presets import get_preset
+
+    cfg = get_preset(args.preset)
+    if args.trials is not None:
+        cfg = dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, trials=args.trials))
+    run_benchmark(cfg, args.runs or Path("runs") / cfg.name, args.out)
     return 0
 
 
@@ -136,8 +151,6 @@ def cmd_demos_record(args: argparse.Namespace) -> int:
 
 def cmd_train_il(args: argparse.Namespace) -> int:
     """``compass train il``: train (or resume) the base policy on demonstrations."""
-    import dataclasses
-
     from compass.presets import get_preset
 
     cfg = get_preset(args.preset).il
@@ -152,8 +165,6 @@ def cmd_train_il(args: argparse.Namespace) -> int:
 
 def cmd_train_rl(args: argparse.Namespace) -> int:
     """``compass train rl``: residual PPO specialist (or RL from scratch) for one embodiment."""
-    import dataclasses
-
     from compass.presets import get_preset
     from compass.train.residual_rl import train_residual
 
@@ -308,7 +319,21 @@ def build_parser() -> argparse.ArgumentParser:
     pipeline = commands.add_parser("pipeline", help="run the COMPASS workflow with stage checkpoints")
     pipeline.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
     pipeline.add_argument("--root", default=None, help="output folder (default runs/<preset>)")
-    pipeline.add_argument("--force", default=None, help="redo this stage and the ones after it")
+    pipeline.add_argument("--force", default=None, help="redo this stage (later stages keep their outputs)")
+    pipeline.add_argument(
+        "--ablations",
+        action="store_true",
+        help="also run the paper's Table 2-3 ablations (standard: ~35 min)",
+    )
+
+    bench = commands.add_parser(
+        "benchmark", help="evaluate base, specialists and generalists; Table 1 report"
+    )
+    bench.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
+    bench.add_argument("--runs", default=None, help="a pipeline run folder (default runs/<preset>)")
+    bench.add_argument("--out", default="results", help="report folder")
+    bench.add_argument("--trials", type=int, default=None, help="override the preset's trials per cell")
+    bench.set_defaults(handler=cmd_benchmark)
     pipeline.set_defaults(handler=cmd_pipeline)
 
     demos = commands.add_parser("demos", help="teacher demonstrations")

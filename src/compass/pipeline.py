@@ -8,12 +8,14 @@ stages keep their outputs; force them too if they should follow).
 
 from __future__ import annotations
 
+import csv
 import json
 import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -21,16 +23,14 @@ from compass.config import ConfigError, save_yaml
 from compass.data.demos import load_demos, record_demos
 from compass.data.specialists import load_specialist_data, record_specialist
 from compass.eval.benchmark import write_benchmark
-from compass.eval.evaluate import evaluate, format_table
+from compass.eval.evaluate import evaluate, format_table, write_trials_csv
 from compass.eval.policies import policy_factory
 from compass.presets import PipelineCfg
+from compass.sim.camera import CameraCfg
 from compass.train.checkpoint import latest_checkpoint, read_meta
 from compass.train.distill import train_distill
 from compass.train.il import train_il
 from compass.train.residual_rl import train_residual
-
-NOT_YET = ("benchmark videos", "the hospital column", "the paper's ablation runs")
-"""Parts of the paper's workflow that this version does not run yet."""
 
 EMBEDDINGS = ("physical", "onehot")
 
@@ -81,26 +81,83 @@ def _eval_path(root: Path, model: str, embodiment: str) -> Path:
     return root / "results" / f"{model}_{embodiment}.json"
 
 
-def _evaluate_all(cfg: PipelineCfg, root: Path, model: str, embodiments: tuple[str, ...]) -> None:
+def _eval_scenes(cfg: PipelineCfg) -> list[str]:
+    return [*cfg.eval.scenes, *cfg.eval.held_out_scenes]
+
+
+def cell_done(cfg: PipelineCfg, out: Path, scenes: list[str] | None = None) -> bool:
+    """Whether the result file ``out`` has every scene (default: evaluation + held-out)."""
+    if not out.is_file():
+        return False
+    have = {r["scene"] for r in json.loads(out.read_text()).get("results", [])}
+    return set(scenes or _eval_scenes(cfg)) <= have
+
+
+def evaluate_cell(
+    cfg: PipelineCfg, policy_dir: Path, embodiment: str, out: Path, scenes: list[str] | None = None
+) -> None:
+    """Evaluate one (model, robot) row on the scenes its result file does not have yet."""
+    scenes = scenes or _eval_scenes(cfg)
+    old = json.loads(out.read_text()) if out.is_file() else {"results": []}
+    have = {r["scene"] for r in old["results"]}
+    todo = [s for s in scenes if s not in have]
+    if not todo:
+        return
     e = cfg.eval
-    for emb in embodiments:
-        out = _eval_path(root, model, emb)
-        if out.is_file():
-            continue
-        spec = root / "il" if model == "base" else root / "rl" / emb
-        name, factory = policy_factory(str(spec))
-        report = evaluate(
-            factory, name, emb, list(e.scenes), e.trials, out=out, num_envs=e.num_envs, seed=e.seed
-        )
-        print(format_table(report))
+    name, factory = policy_factory(str(policy_dir))
+    camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
+    report = evaluate(
+        factory,
+        name,
+        embodiment,
+        todo,
+        e.trials,
+        num_envs=e.num_envs,
+        seed=e.seed,
+        camera=camera,
+        pool_size=e.pool_size,
+        episode_length=e.episode_length,
+    )
+    print(format_table(report))
+    order = {s: i for i, s in enumerate(scenes)}
+    results = sorted([*old["results"], *report["results"]], key=lambda r: order.get(r["scene"], len(order)))
+    records = report.pop("records")
+    csv_path = out.with_suffix(".csv")
+    if have and csv_path.is_file():
+        with csv_path.open(newline="") as f:
+            records = [*csv.DictReader(f), *records]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps({**report, "results": results}, indent=1))
+    tmp.replace(out)
+    write_trials_csv(records, csv_path)
+
+
+def _rows(cfg: PipelineCfg, root: Path, model: str) -> list[tuple[str, Path]]:
+    """(robot, policy folder) of every benchmark row of ``model``."""
+    if model == "base":
+        return [(emb, root / "il") for emb in cfg.eval.embodiments]
+    if model == "specialist":
+        return [(emb, root / "rl" / emb) for emb in cfg.rl_embodiments]
+    kind = model.removeprefix("generalist-")
+    return [(emb, root / f"generalist_{kind}") for emb in cfg.eval.embodiments]
+
+
+def _evaluate_all(cfg: PipelineCfg, root: Path, model: str) -> None:
+    for emb, policy_dir in _rows(cfg, root, model):
+        evaluate_cell(cfg, policy_dir, emb, _eval_path(root, model, emb))
+
+
+def _all_done(cfg: PipelineCfg, root: Path, model: str) -> bool:
+    return all(cell_done(cfg, _eval_path(root, model, emb)) for emb, _ in _rows(cfg, root, model))
 
 
 def _run_eval_base(cfg: PipelineCfg, root: Path) -> None:
-    _evaluate_all(cfg, root, "base", cfg.eval.embodiments)
+    _evaluate_all(cfg, root, "base")
 
 
 def _eval_base_done(cfg: PipelineCfg, root: Path) -> bool:
-    return all(_eval_path(root, "base", emb).is_file() for emb in cfg.eval.embodiments)
+    return _all_done(cfg, root, "base")
 
 
 def _run_rl(cfg: PipelineCfg, root: Path) -> None:
@@ -117,11 +174,11 @@ def _rl_done(cfg: PipelineCfg, root: Path) -> bool:
 
 
 def _run_eval_specialists(cfg: PipelineCfg, root: Path) -> None:
-    _evaluate_all(cfg, root, "specialist", cfg.rl_embodiments)
+    _evaluate_all(cfg, root, "specialist")
 
 
 def _eval_specialists_done(cfg: PipelineCfg, root: Path) -> bool:
-    return all(_eval_path(root, "specialist", emb).is_file() for emb in cfg.rl_embodiments)
+    return _all_done(cfg, root, "specialist")
 
 
 def _run_record(cfg: PipelineCfg, root: Path) -> None:
@@ -150,26 +207,145 @@ def _distill_done(cfg: PipelineCfg, root: Path) -> bool:
     return all(latest_checkpoint(root / f"generalist_{kind}") is not None for kind in EMBEDDINGS)
 
 
-def _generalist_cells(cfg: PipelineCfg) -> list[tuple[str, str]]:
-    """(embedding, robot): physical on every robot, one-hot on every robot too (digit via nearest)."""
-    return [(kind, emb) for kind in EMBEDDINGS for emb in cfg.eval.embodiments]
-
-
 def _run_eval_generalist(cfg: PipelineCfg, root: Path) -> None:
-    e = cfg.eval
-    for kind, emb in _generalist_cells(cfg):
-        out = _eval_path(root, f"generalist-{kind}", emb)
-        if out.is_file():
-            continue
-        name, factory = policy_factory(str(root / f"generalist_{kind}"))
-        report = evaluate(
-            factory, name, emb, list(e.scenes), e.trials, out=out, num_envs=e.num_envs, seed=e.seed
-        )
-        print(format_table(report))
+    for kind in EMBEDDINGS:
+        _evaluate_all(cfg, root, f"generalist-{kind}")
 
 
 def _eval_generalist_done(cfg: PipelineCfg, root: Path) -> bool:
-    return all(_eval_path(root, f"generalist-{k}", emb).is_file() for k, emb in _generalist_cells(cfg))
+    return all(_all_done(cfg, root, f"generalist-{kind}") for kind in EMBEDDINGS)
+
+
+def _video_path(root: Path, model: str, embodiment: str) -> Path:
+    return root / "benchmark" / "videos" / f"{model}_{embodiment}.mp4"
+
+
+def _run_videos(cfg: PipelineCfg, root: Path) -> None:
+    from compass.eval.evaluate import closed_loop
+    from compass.sim.env import NavVecEnv, SimCfg
+    from compass.sim.viz import record_video
+
+    for model, emb in cfg.videos:
+        out = _video_path(root, model, emb)
+        if out.is_file():
+            continue
+        policy_dir = dict(_rows(cfg, root, model))[emb]
+        _, factory = policy_factory(str(policy_dir))
+        camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
+        sim = SimCfg(num_envs=1, embodiment=emb, scene=cfg.video_scene, seed=cfg.eval.seed, camera=camera)
+        env = NavVecEnv(sim)
+        try:
+            record_video(env, closed_loop(factory(env)), cfg.video_steps, out)
+        finally:
+            env.close()
+        print(f"wrote {out}")
+
+
+def _videos_done(cfg: PipelineCfg, root: Path) -> bool:
+    return all(_video_path(root, m, e).is_file() for m, e in cfg.videos)
+
+
+RL_ABLATIONS: dict[str, dict[str, Any]] = {
+    "curriculum": {"curriculum": True},
+    "depth_critic": {"depth_critic": True},
+    "warehouse_only": {"scene": "warehouse_mix"},
+}
+"""The paper's Table 2 switches, each against the default specialist (same budget)."""
+DISTILL_ABLATIONS: dict[str, dict[str, Any]] = {"mse": {"loss": "mse"}, "good": {"data": "good"}}
+"""The paper's Table 3 switches, each against the default KL / all-data generalist."""
+
+
+def _ablation_jobs(cfg: PipelineCfg, root: Path) -> list[tuple[str, Path, str, Path]]:
+    """(kind, run folder, robot, result file) of every ablation evaluation."""
+    a = root / "ablations"
+    jobs = [
+        ("rl", a / f"rl_{v}", cfg.ablation_robot, a / "results" / f"rl-{v}_{cfg.ablation_robot}.json")
+        for v in RL_ABLATIONS
+    ]
+    for v in DISTILL_ABLATIONS:
+        jobs += [
+            ("distill", a / f"gen_{v}", emb, a / "results" / f"gen-{v}_{emb}.json")
+            for emb in cfg.rl_embodiments
+        ]
+    return jobs
+
+
+def _run_ablations(cfg: PipelineCfg, root: Path) -> None:
+    if not cfg.ablations:
+        return
+    a = root / "ablations"
+    for v, change in RL_ABLATIONS.items():
+        rl = replace(cfg.rl, embodiment=cfg.ablation_robot, **change)
+        train_residual(root / "il", a / f"rl_{v}", rl)
+    for v, change in DISTILL_ABLATIONS.items():
+        if latest_checkpoint(a / f"gen_{v}") is None:
+            train_distill(root / "data", a / f"gen_{v}", replace(cfg.distill, embedding="physical", **change))
+    for _, run, emb, out in _ablation_jobs(cfg, root):
+        evaluate_cell(cfg, run, emb, out, list(cfg.eval.scenes))
+    table = write_ablation_table(cfg, root)
+    print(table.read_text())
+
+
+def _ablations_done(cfg: PipelineCfg, root: Path) -> bool:
+    if not cfg.ablations:
+        return True
+    return (
+        all(cell_done(cfg, out, list(cfg.eval.scenes)) for *_, out in _ablation_jobs(cfg, root))
+        and (root / "ablations" / "table.md").is_file()
+    )
+
+
+def _mean_sr(path: Path, scenes: list[str]) -> tuple[list[float | None], float | None]:
+    if not path.is_file():
+        return [None] * len(scenes), None
+    cells = {r["scene"]: r["sr"] for r in json.loads(path.read_text())["results"]}
+    row = [cells.get(s) for s in scenes]
+    have = [v for v in row if v is not None]
+    return row, (sum(have) / len(have) if have else None)
+
+
+def _pct(v: float | None) -> str:
+    return "–" if v is None else f"{100 * v:.1f}"
+
+
+def write_ablation_table(cfg: PipelineCfg, root: Path) -> Path:
+    """ablations/table.md: the Table 2 (residual RL) and Table 3 (distillation) analogues."""
+    scenes = list(cfg.eval.scenes)
+    robot = cfg.ablation_robot
+    a = root / "ablations"
+    lines = [
+        f"### Residual RL ablations on {robot} (SR %, {cfg.eval.trials} trials per cell, same PPO budget)",
+        "",
+        "| variant | " + " | ".join(scenes) + " | mean SR |",
+        "|---|" + "---|" * (len(scenes) + 1),
+    ]
+    rows = [("default (MLP critic, no curriculum, training mix)", _eval_path(root, "specialist", robot))]
+    rows += [(v.replace("_", " "), a / "results" / f"rl-{v}_{robot}.json") for v in RL_ABLATIONS]
+    for label, path in rows:
+        row, mean = _mean_sr(path, scenes)
+        lines.append(f"| {label} | " + " | ".join(_pct(v) for v in row) + f" | {_pct(mean)} |")
+    robots = list(cfg.rl_embodiments)
+    lines += [
+        "",
+        "### Distillation ablations, physical embedding (mean SR % over the four families)",
+        "",
+        "| variant | " + " | ".join(robots) + " | mean |",
+        "|---|" + "---|" * (len(robots) + 1),
+    ]
+    variants = [("KL, all data (default)", lambda e: _eval_path(root, "generalist-physical", e))]
+    variants += [
+        ("MSE on the mean, all data", lambda e: a / "results" / f"gen-mse_{e}.json"),
+        ("KL, successful episodes only", lambda e: a / "results" / f"gen-good_{e}.json"),
+    ]
+    for label, where in variants:
+        means = [_mean_sr(where(e), scenes)[1] for e in robots]
+        have = [m for m in means if m is not None]
+        overall = sum(have) / len(have) if have else None
+        lines.append(f"| {label} | " + " | ".join(_pct(m) for m in means) + f" | {_pct(overall)} |")
+    out = a / "table.md"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
+    return out
 
 
 STAGES = (
@@ -191,6 +367,8 @@ STAGES = (
         _eval_generalist_done,
         lambda r: list((r / "results").glob("generalist-*.json")),
     ),
+    Stage("videos", _run_videos, _videos_done, lambda r: [r / "benchmark" / "videos"]),
+    Stage("ablations", _run_ablations, _ablations_done, lambda r: [r / "ablations"]),
 )
 
 
@@ -226,23 +404,57 @@ def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -
     summary = write_summary(cfg, root)
     print(summary.read_text())
     table = write_benchmark(
-        root / "results", root / "benchmark", list(cfg.eval.scenes), list(cfg.eval.embodiments)
+        root / "results", root / "benchmark", _eval_scenes(cfg), list(cfg.eval.embodiments)
     )
     print(
         f"Benchmark (paper's Table 1 layout): {table}; plots: {table.parent / 'sr.png'}, {table.parent / 'wtt.png'}"
     )
-    print(f"Not yet available in this version: {', '.join(NOT_YET)}.")
+    videos = [str(_video_path(root, m, e)) for m, e in cfg.videos if _video_path(root, m, e).is_file()]
+    if videos:
+        print(f"Videos: {', '.join(videos)}")
     return summary
 
 
+BENCHMARK_STAGES = ("eval_base", "eval_specialists", "eval_generalist", "videos")
+
+
+def run_benchmark(cfg: PipelineCfg, root: str | Path, out: str | Path) -> Path:
+    """``compass benchmark``: evaluate the trained models of a pipeline run and write the report.
+
+    Cells already evaluated (same preset) are reused; the report (table.md, results.json,
+    per-trial CSVs, plots, videos) is written to ``out``.
+    """
+    root, out = Path(root), Path(out)
+    for name in ("il", "rl", "generalist_physical", "generalist_onehot"):
+        if not (root / name).exists():
+            raise ConfigError(f"{root}: no '{name}' run; train the models first with `compass pipeline`")
+    for stage in STAGES:
+        if stage.name in BENCHMARK_STAGES and not stage.done(cfg, root):
+            print(f"benchmark: {stage.name}")
+            stage.run(cfg, root)
+    table = write_benchmark(root / "results", out, _eval_scenes(cfg), list(cfg.eval.embodiments))
+    for csv_file in (root / "results").glob("*.csv"):
+        shutil.copy2(csv_file, out / csv_file.name)
+    videos = out / "videos"
+    videos.mkdir(parents=True, exist_ok=True)
+    for model, emb in cfg.videos:
+        shutil.copy2(_video_path(root, model, emb), videos / f"{model}_{emb}.mp4")
+    print(table.read_text())
+    print(f"wrote {table}, {out / 'results.json'}, plots and per-trial CSVs in {out}, videos in {videos}")
+    return table
+
+
 def write_summary(cfg: PipelineCfg, root: Path) -> Path:
-    """Markdown table: SR / WTT per embodiment, model and scene, plus the mean SR."""
+    """Markdown table: SR / WTT per embodiment, model and scene; mean SR over the four families."""
     scenes = list(cfg.eval.scenes)
+    held = list(cfg.eval.held_out_scenes)
     lines = [
         f"## Preset {cfg.name}: SR % / WTT (scaled to 640 trials), {cfg.eval.trials} trials per cell",
         "",
-        "| embodiment | model | " + " | ".join(scenes) + " | mean SR |",
-        "|---|---|" + "---|" * (len(scenes) + 1),
+        "| embodiment | model | "
+        + " | ".join([*scenes, *(f"{s} (held out)" for s in held)])
+        + f" | mean SR ({len(scenes)} families) |",
+        "|---|---|" + "---|" * (len(scenes) + len(held) + 1),
     ]
     for emb in cfg.eval.embodiments:
         for model in ("base", "specialist", "generalist-physical", "generalist-onehot"):
@@ -251,15 +463,16 @@ def write_summary(cfg: PipelineCfg, root: Path) -> Path:
                 continue
             cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
             row = []
-            for s in scenes:
+            for s in [*scenes, *held]:
                 r = cells.get(s)
                 if r is None:
                     row.append("–")
                 else:
                     wtt = "–" if r["wtt"] is None else f"{r['wtt']:.0f}"
                     row.append(f"{100 * r['sr']:.1f} / {wtt}")
-            mean_sr = 100 * sum(r["sr"] for r in cells.values()) / max(1, len(cells))
-            lines.append(f"| {emb} | {model} | " + " | ".join(row) + f" | {mean_sr:.1f} |")
+            main = [cells[s]["sr"] for s in scenes if s in cells]
+            mean_sr = f"{100 * sum(main) / len(main):.1f}" if main else "–"
+            lines.append(f"| {emb} | {model} | " + " | ".join(row) + f" | {mean_sr} |")
     out = root / "summary.md"
     out.write_text("\n".join(lines) + "\n")
     return out

@@ -24,9 +24,15 @@ class EvalCfg:
         "office",
         "combined",
     )
+    held_out_scenes: tuple[str, ...] = ("hospital",)
+    """Scene families never trained on, reported beside (not in) the mean SR."""
     embodiments: tuple[str, ...] = ("carter", "h1", "g1", "spot", "digit")
     seed: int = 1000
     """Evaluation seed, distinct from every training seed."""
+    pool_size: int = 8
+    """Scene instances per evaluation (each env draws its tasks from one of them)."""
+    episode_length: int | None = None
+    """Time-out in control steps (None: the simulator's 256 steps = 25.6 s)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,17 @@ class PipelineCfg:
     record_specialists: SpecialistRecordCfg = field(default_factory=SpecialistRecordCfg)
     distill: DistillCfg = field(default_factory=DistillCfg)
     eval: EvalCfg = field(default_factory=EvalCfg)
+    videos: tuple[tuple[str, str], ...] = (
+        ("specialist", "h1"),
+        ("generalist-physical", "g1"),
+        ("generalist-physical", "digit"),
+    )
+    """(model, robot) pairs that get a benchmark video (camera view + top-down map)."""
+    video_scene: str = "warehouse_multi_rack"
+    video_steps: int = 300
+    ablations: bool = False
+    """Also run the paper's Table 2-3 ablations (``compass pipeline --ablations``; ~35 min on standard)."""
+    ablation_robot: str = "h1"
 
 
 PRESETS: dict[str, PipelineCfg] = {
@@ -50,8 +67,10 @@ PRESETS: dict[str, PipelineCfg] = {
         record=RecordCfg(episodes=24, num_envs=8, pool_size=2),
         il=ILCfg(steps=40, batch_size=8, seq_len=4, eval_every=20, checkpoint_every=20),
         rl=ResidualPPOCfg(num_envs=8, pool_size=2, steps_per_env=16, iterations=3, checkpoint_every=1),
-        eval=EvalCfg(trials=8, num_envs=8, embodiments=("carter", "h1")),
+        eval=EvalCfg(trials=8, num_envs=8, embodiments=("carter", "h1"), pool_size=2, episode_length=64),
         rl_embodiments=("h1",),
+        videos=(("generalist-physical", "h1"),),
+        video_steps=12,
         record_specialists=SpecialistRecordCfg(episodes=4, num_envs=4, pool_size=2),
         distill=DistillCfg(steps=50, batch_size=64),
     ),

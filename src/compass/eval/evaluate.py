@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -90,8 +90,12 @@ def evaluate_scene(
     camera: CameraCfg | None = None,
     pool_size: int = 8,
     show_progress: bool = True,
+    episode_length: int | None = None,
 ) -> tuple[SceneResult, list[dict[str, Any]]]:
-    """Run ``trials`` episodes (a fixed quota per env, so short episodes are not favoured)."""
+    """Run ``trials`` episodes (a fixed quota per env, so short episodes are not favoured).
+
+    ``episode_length`` (control steps) overrides the simulator's time-out (256 steps, 25.6 s).
+    """
     n = min(num_envs, trials)
     cfg = SimCfg(
         num_envs=n,
@@ -102,6 +106,8 @@ def evaluate_scene(
         seed=seed,
         final_observation=False,
     )
+    if episode_length is not None:
+        cfg = replace(cfg, episode_length=episode_length)
     env = NavVecEnv(cfg)
     policy = make_policy(env)
     quota = np.full(n, trials // n)
@@ -180,6 +186,23 @@ def evaluate(
         write_trials_csv(all_records, out.with_suffix(".csv"))
     report["records"] = all_records
     return report
+
+
+def closed_loop(policy: Policy) -> Callable[[Mapping[str, torch.Tensor], NavVecEnv], torch.Tensor]:
+    """A reset/act policy as the ``(obs, env) -> commands`` callable that videos use.
+
+    Envs whose episode just started (step count 0) get their recurrent state reset first,
+    and the policy sees only the robot-side observations, as in ``evaluate``.
+    """
+
+    def act(obs: Mapping[str, torch.Tensor], env: NavVecEnv) -> torch.Tensor:
+        fresh = env.step_count == 0
+        if fresh.any():
+            policy.reset(fresh)
+        with torch.no_grad():
+            return policy.act(PolicyView(obs))
+
+    return act
 
 
 def write_trials_csv(records: list[dict[str, Any]], path: Path) -> None:

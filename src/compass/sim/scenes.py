@@ -391,6 +391,14 @@ def training_mix(rng: np.random.Generator) -> Scene:
     return SCENE_FAMILIES[_TRAIN_MIX[int(rng.integers(len(_TRAIN_MIX)))]](rng)
 
 
+_WAREHOUSE_MIX = ("warehouse_single_rack", "warehouse_multi_rack")
+
+
+def warehouse_mix(rng: np.random.Generator) -> Scene:
+    """One warehouse scene (single or multi rack): the paper's warehouse-only training ablation."""
+    return SCENE_FAMILIES[_WAREHOUSE_MIX[int(rng.integers(len(_WAREHOUSE_MIX)))]](rng)
+
+
 SCENE_FAMILIES: dict[str, Callable[[np.random.Generator], Scene]] = {
     "warehouse_single_rack": warehouse_single_rack,
     "warehouse_multi_rack": warehouse_multi_rack,
@@ -399,6 +407,7 @@ SCENE_FAMILIES: dict[str, Callable[[np.random.Generator], Scene]] = {
     "hospital": hospital,
     "lab": lab,
     "training_mix": training_mix,
+    "warehouse_mix": warehouse_mix,
 }
 """Procedural scene families by name."""
 
