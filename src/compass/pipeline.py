@@ -106,18 +106,26 @@ def evaluate_cell(
     e = cfg.eval
     name, factory = policy_factory(str(policy_dir))
     camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
-    report = evaluate(
-        factory,
-        name,
-        embodiment,
-        todo,
-        e.trials,
-        num_envs=e.num_envs,
-        seed=e.seed,
-        camera=camera,
-        pool_size=e.pool_size,
-        episode_length=e.episode_length,
-    )
+    report: dict[str, Any] = {"results": [], "records": []}
+    for scene in todo:
+        trials = e.held_out_trials if scene in e.held_out_scenes and e.held_out_trials else e.trials
+        part = evaluate(
+            factory,
+            name,
+            embodiment,
+            [scene],
+            trials,
+            num_envs=e.num_envs,
+            seed=e.seed,
+            camera=camera,
+            pool_size=e.pool_size,
+            episode_length=e.episode_length,
+        )
+        report = {
+            **part,
+            "results": report["results"] + part["results"],
+            "records": report["records"] + part["records"],
+        }
     print(format_table(report))
     order = {s: i for i, s in enumerate(scenes)}
     results = sorted([*old["results"], *report["results"]], key=lambda r: order.get(r["scene"], len(order)))
@@ -260,7 +268,7 @@ def _ablation_jobs(cfg: PipelineCfg, root: Path) -> list[tuple[str, Path, str, P
     a = root / "ablations"
     jobs = [
         ("rl", a / f"rl_{v}", cfg.ablation_robot, a / "results" / f"rl-{v}_{cfg.ablation_robot}.json")
-        for v in RL_ABLATIONS
+        for v in cfg.rl_ablations
     ]
     for v in DISTILL_ABLATIONS:
         jobs += [
@@ -273,9 +281,12 @@ def _ablation_jobs(cfg: PipelineCfg, root: Path) -> list[tuple[str, Path, str, P
 def _run_ablations(cfg: PipelineCfg, root: Path) -> None:
     if not cfg.ablations:
         return
+    unknown = sorted(set(cfg.rl_ablations) - set(RL_ABLATIONS))
+    if unknown:
+        raise ConfigError(f"rl_ablations: unknown '{unknown[0]}' (known: {', '.join(RL_ABLATIONS)})")
     a = root / "ablations"
-    for v, change in RL_ABLATIONS.items():
-        rl = replace(cfg.rl, embodiment=cfg.ablation_robot, **change)
+    for v in cfg.rl_ablations:
+        rl = replace(cfg.rl, embodiment=cfg.ablation_robot, **RL_ABLATIONS[v])
         train_residual(root / "il", a / f"rl_{v}", rl)
     for v, change in DISTILL_ABLATIONS.items():
         if latest_checkpoint(a / f"gen_{v}") is None:
@@ -320,7 +331,7 @@ def write_ablation_table(cfg: PipelineCfg, root: Path) -> Path:
         "|---|" + "---|" * (len(scenes) + 1),
     ]
     rows = [("default (MLP critic, no curriculum, training mix)", _eval_path(root, "specialist", robot))]
-    rows += [(v.replace("_", " "), a / "results" / f"rl-{v}_{robot}.json") for v in RL_ABLATIONS]
+    rows += [(v.replace("_", " "), a / "results" / f"rl-{v}_{robot}.json") for v in cfg.rl_ablations]
     for label, path in rows:
         row, mean = _mean_sr(path, scenes)
         lines.append(f"| {label} | " + " | ".join(_pct(v) for v in row) + f" | {_pct(mean)} |")
@@ -449,7 +460,8 @@ def write_summary(cfg: PipelineCfg, root: Path) -> Path:
     scenes = list(cfg.eval.scenes)
     held = list(cfg.eval.held_out_scenes)
     lines = [
-        f"## Preset {cfg.name}: SR % / WTT (scaled to 640 trials), {cfg.eval.trials} trials per cell",
+        f"## Preset {cfg.name}: SR % / WTT (scaled to 640 trials), {cfg.eval.trials} trials per cell"
+        + (f" ({cfg.eval.held_out_trials} per held-out cell)" if held and cfg.eval.held_out_trials else ""),
         "",
         "| embodiment | model | "
         + " | ".join([*scenes, *(f"{s} (held out)" for s in held)])

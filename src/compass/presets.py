@@ -26,6 +26,8 @@ class EvalCfg:
     )
     held_out_scenes: tuple[str, ...] = ("hospital",)
     """Scene families never trained on, reported beside (not in) the mean SR."""
+    held_out_trials: int | None = None
+    """Trials per held-out cell (None: ``trials``); its long episodes make it the costly column."""
     embodiments: tuple[str, ...] = ("carter", "h1", "g1", "spot", "digit")
     seed: int = 1000
     """Evaluation seed, distinct from every training seed."""
@@ -59,6 +61,8 @@ class PipelineCfg:
     ablations: bool = False
     """Also run the paper's Table 2-3 ablations (``compass pipeline --ablations``; ~35 min on standard)."""
     ablation_robot: str = "h1"
+    rl_ablations: tuple[str, ...] = ("curriculum", "depth_critic", "warehouse_only")
+    """Which Table 2 switches the ablations stage trains (see ``pipeline.RL_ABLATIONS``)."""
 
 
 PRESETS: dict[str, PipelineCfg] = {
@@ -81,7 +85,9 @@ PRESETS: dict[str, PipelineCfg] = {
         rl=ResidualPPOCfg(num_envs=64, pool_size=16, steps_per_env=32, iterations=150, checkpoint_every=10),
         record_specialists=SpecialistRecordCfg(episodes=256, num_envs=32, pool_size=16),
         distill=DistillCfg(steps=4000),
-        eval=EvalCfg(trials=128, num_envs=32),
+        eval=EvalCfg(trials=128, num_envs=32, held_out_trials=64),
+        # the depth critic's CNN makes a PPO iteration ~15x slower on 2 cores (~100 min at this budget)
+        rl_ablations=("curriculum", "warehouse_only"),
     ),
     "paper": PipelineCfg(
         name="paper",
