@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -152,3 +154,17 @@ def test_bad_actions_raise_one_line_errors(open_scene):
         env.step(torch.zeros(2, 2))
     with pytest.raises(ValueError, match="actions: non-finite value at env 1, component vy"):
         env.step(torch.tensor([[0.0, 0.0, 0.0], [0.0, float("nan"), 0.0]]))
+
+
+def test_start_heading_spread_faces_the_goal(open_scene):
+    env = make_env(open_scene, n=16, start_heading_spread=0.3, render=False)
+    env.reset(seed=3)
+    bearing = torch.atan2(env.goal[:, 1] - env.pose[:, 1], env.goal[:, 0] - env.pose[:, 0])
+    err = torch.remainder(env.pose[:, 2] - bearing + math.pi, 2 * math.pi) - math.pi
+    assert err.abs().max() <= 0.3 + 1e-5
+    assert err.abs().max() > 0.05  # spread, not all exactly facing
+    uniform = make_env(open_scene, n=16, render=False)
+    uniform.reset(seed=3)
+    assert torch.equal(uniform.goal, env.goal)  # same draws, only the start yaw differs
+    with pytest.raises(ValueError, match="start_heading_spread"):
+        SimCfg(start_heading_spread=4.0)

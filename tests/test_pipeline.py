@@ -53,6 +53,9 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     assert "hospital (held out)" in out and "hospital SR" in table
     for model, emb in cfg.videos:
         assert (root / "benchmark" / "videos" / f"{model}_{emb}.mp4").stat().st_size > 0
+    timings = json.loads((root / "timings.json").read_text())
+    assert {"demos", "il", "eval_base", "rl", "distill", "videos"} <= set(timings)
+    assert all(v > 0 for v in timings.values()) and "pipeline: ran rl, " in out
     # a rerun skips every finished stage
     assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0
     out = capsys.readouterr().out

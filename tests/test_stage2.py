@@ -7,12 +7,14 @@ import torch
 from tensordict import TensorDict
 
 from compass.data.demos import record_demos
+from compass.presets import get_preset
 from compass.sim.camera import CameraCfg
 from compass.sim.env import SimCfg
 from compass.train.checkpoint import latest_checkpoint, read_meta
 from compass.train.il import ILCfg, load_base_policy, train_il
 from compass.train.residual_env import ResidualNavEnv
 from compass.train.residual_rl import ResidualPPOCfg, build_models, load_specialist, make_ppo, train_residual
+from conftest import write_scene
 from test_stage1 import RECORD, TINY
 
 
@@ -118,3 +120,37 @@ def test_resume_restores_weights_optimizer_and_iteration(base_run, open_scene, t
     assert step_values == {3 * cfg.num_learning_epochs * cfg.num_mini_batches}, step_values
     spec3 = load_specialist(out)
     assert dataclasses.replace(spec3.cfg, iterations=2) == spec2.cfg
+
+
+def test_ppo_raises_the_return_on_a_trivial_open_scene(base_run, tmp_path):
+    """A few PPO iterations (the authors' defaults) learn to drive to a goal straight ahead.
+
+    Trivial scene: an empty 40 x 40 m room, the goal 15-20 m away, the robot starting within
+    0.3 rad of facing it, so that a constant forward residual is the whole solution. The
+    barely trained base drives backwards (progress about -0.22 m per step).
+    """
+    scene = write_scene(tmp_path / "big.yaml", [], bounds=(0.0, 0.0, 40.0, 40.0))
+    cfg = dataclasses.replace(
+        get_preset("quick").rl,
+        embodiment="carter",
+        scene=scene,
+        pool_size=1,
+        steps_per_env=32,
+        iterations=6,
+        checkpoint_every=6,
+        goal_distance=(15.0, 20.0),
+        start_heading_spread=0.3,
+    )
+    assert (cfg.learning_rate, cfg.schedule, cfg.entropy_coef) == (1e-4, "adaptive", 0.01)
+    rewards: list[float] = []
+    train_residual(
+        base_run,
+        tmp_path / "rl",
+        cfg,
+        show_progress=False,
+        on_iteration=lambda i, s: rewards.append(s["rollout/mean_reward"]),
+    )
+    assert len(rewards) == 6
+    first, late = rewards[0], sum(rewards[3:]) / 3
+    assert first < 0, rewards  # the base alone moves away from the goal
+    assert late > first + 0.15, rewards  # measured: about +0.4 m per step better

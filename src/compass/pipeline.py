@@ -388,6 +388,13 @@ def stage_names() -> list[str]:
     return [s.name for s in STAGES]
 
 
+def _record_timings(root: Path, new: dict[str, float]) -> None:
+    """Merge stage wall times (seconds) into ``root/timings.json``: the last run of each stage."""
+    path = root / "timings.json"
+    old = json.loads(path.read_text()) if path.is_file() else {}
+    path.write_text(json.dumps({**old, **{k: round(v, 1) for k, v in new.items()}}, indent=2) + "\n")
+
+
 def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -> Path:
     """Run every stage not yet complete; returns the summary file."""
     root = Path(root)
@@ -412,6 +419,12 @@ def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -
         stage.run(cfg, root)
         timings[stage.name] = time.perf_counter() - t0
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: finished in {timings[stage.name]:.0f} s")
+        _record_timings(root, {stage.name: timings[stage.name]})
+    if timings:
+        total = sum(timings.values())
+        print(
+            f"pipeline: ran {', '.join(timings)} in {total / 60:.1f} min (per stage: {root / 'timings.json'})"
+        )
     summary = write_summary(cfg, root)
     print(summary.read_text())
     table = write_benchmark(

@@ -78,6 +78,9 @@ class SimCfg:
     goal_max_distance: float = 5.0
     clearance: float = 0.5
     """Minimum distance from start and goal to any obstacle, metres."""
+    start_heading_spread: float | None = None
+    """If set, the start yaw is the bearing to the goal +- this (radians), not uniform: an easy
+    start (e.g. the trivial scene of the PPO test)."""
     success_radius: float = 0.5
     success_speed: float = 0.1
     success_yaw_rate: float = 0.1
@@ -100,6 +103,8 @@ class SimCfg:
             raise ValueError("num_envs, pool_size and episode_length must be >= 1")
         if not 0 < self.goal_min_distance <= self.goal_max_distance:
             raise ValueError("need 0 < goal_min_distance <= goal_max_distance")
+        if self.start_heading_spread is not None and not 0 <= self.start_heading_spread <= np.pi:
+            raise ValueError("start_heading_spread must be in [0, pi] radians")
         unknown = sorted(set(self.reward_weights) - set(REWARD_TERMS))
         if unknown:
             raise ValueError(f"unknown reward term '{unknown[0]}' (known: {', '.join(REWARD_TERMS)})")
@@ -208,7 +213,11 @@ class NavVecEnv:
                 k = int(np.argmax(ok))
                 goal = omap.cell_to_world(gr[k], gc[k])
                 yaws = self.rng.uniform(-np.pi, np.pi, 2)
-                return np.array([*start, yaws[0]]), np.array([*goal, yaws[1]])
+                yaw = yaws[0]
+                if cfg.start_heading_spread is not None:
+                    bearing = np.arctan2(goal[1] - start[1], goal[0] - start[0])
+                    yaw = bearing + yaws[0] / np.pi * cfg.start_heading_spread
+                return np.array([*start, yaw]), np.array([*goal, yaws[1]])
         raise RuntimeError(f"could not sample a reachable task in instance {inst_id} of '{cfg.scene}'")
 
     def _reset_envs(self, env_ids: torch.Tensor) -> None:

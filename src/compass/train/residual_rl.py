@@ -47,9 +47,13 @@ class ResidualPPOCfg:
     residual: bool = True
     """False: RL from scratch (same trainer and latent state, no base action)."""
     depth_critic: bool = False
+    goal_distance: tuple[float, float] = (2.0, 5.0)
+    """Start-to-goal distance range, metres (the evaluation task's 2-5 m)."""
     curriculum: bool = False
-    """Goal-distance curriculum: the maximum goal distance grows from 2.5 m to 5 m."""
+    """Goal-distance curriculum: the maximum goal distance grows from min + 0.5 m to max."""
     curriculum_iterations: int = 100
+    start_heading_spread: float | None = None
+    """Easy starts: the robot starts facing the goal +- this (radians); None: uniform yaw."""
     init_std: float = 0.1
     scratch_init_std: float = 0.5
     """Initial std when learning from scratch (no base to refine, so more exploration)."""
@@ -78,6 +82,9 @@ class ResidualPPOCfg:
             camera=camera,
             seed=self.seed,
             final_observation=False,
+            start_heading_spread=self.start_heading_spread,
+            goal_min_distance=self.goal_distance[0],
+            goal_max_distance=self.goal_distance[1],
         )
 
 
@@ -180,7 +187,9 @@ def train_residual(
     for it in bar:
         if cfg.curriculum:
             frac = min(1.0, it / max(1, cfg.curriculum_iterations))
-            env.sim.goal_distance_range = (2.0, 2.5 + 2.5 * frac)
+            lo, hi = cfg.goal_distance
+            start_max = min(hi, lo + 0.5)
+            env.sim.goal_distance_range = (lo, start_max + (hi - start_max) * frac)
         t0 = time.perf_counter()
         episodes: dict[str, list[float]] = {}
         reward_sum = 0.0
