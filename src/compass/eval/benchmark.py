@@ -86,8 +86,9 @@ def bar_plots(
         axes[0][0].set_ylabel(label)
         if metric == "sr":
             axes[0][0].set_ylim(0, 1)
-        axes[0][-1].legend(fontsize=7, loc="upper right")
-        fig.tight_layout()
+        handles, labels = axes[0][0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper center", ncol=len(models), fontsize=8, frameon=False)
+        fig.tight_layout(rect=(0, 0, 1, 0.9))  # the legend sits above the panels, not on a bar
         path = out_dir / f"{metric}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
