@@ -106,26 +106,26 @@ def evaluate_cell(
     e = cfg.eval
     name, factory = policy_factory(str(policy_dir))
     camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
-    report: dict[str, Any] = {"results": [], "records": []}
-    for scene in todo:
-        trials = e.held_out_trials if scene in e.held_out_scenes and e.held_out_trials else e.trials
-        part = evaluate(
+    parts = [
+        evaluate(
             factory,
             name,
             embodiment,
             [scene],
-            trials,
+            e.held_out_trials if scene in e.held_out_scenes and e.held_out_trials else e.trials,
             num_envs=e.num_envs,
             seed=e.seed,
             camera=camera,
             pool_size=e.pool_size,
             episode_length=e.episode_length,
         )
-        report = {
-            **part,
-            "results": report["results"] + part["results"],
-            "records": report["records"] + part["records"],
-        }
+        for scene in todo
+    ]
+    report = {
+        **parts[-1],
+        "results": [r for p in parts for r in p["results"]],
+        "records": [r for p in parts for r in p["records"]],
+    }
     print(format_table(report))
     order = {s: i for i, s in enumerate(scenes)}
     results = sorted([*old["results"], *report["results"]], key=lambda r: order.get(r["scene"], len(order)))

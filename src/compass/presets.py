@@ -59,7 +59,7 @@ class PipelineCfg:
     video_scene: str = "warehouse_multi_rack"
     video_steps: int = 300
     ablations: bool = False
-    """Also run the paper's Table 2-3 ablations (``compass pipeline --ablations``; ~35 min on standard)."""
+    """Also run the paper's Table 2-3 ablations (``compass pipeline --ablations``; ~50 min on standard)."""
     ablation_robot: str = "h1"
     rl_ablations: tuple[str, ...] = ("curriculum", "depth_critic", "warehouse_only")
     """Which Table 2 switches the ablations stage trains (see ``pipeline.RL_ABLATIONS``)."""
