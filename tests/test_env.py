@@ -168,3 +168,22 @@ def test_start_heading_spread_faces_the_goal(open_scene):
     assert torch.equal(uniform.goal, env.goal)  # same draws, only the start yaw differs
     with pytest.raises(ValueError, match="start_heading_spread"):
         SimCfg(start_heading_spread=4.0)
+
+
+def test_parked_envs_freeze_and_are_not_rendered(open_scene):
+    env = make_env(open_scene, n=2, episode_length=5)
+    start = torch.tensor([[2.0, 5.0, 0.0], [2.0, 7.0, 0.0]])
+    env.place([0, 1], start, torch.tensor([[9.0, 5.0, 0.0], [9.0, 7.0, 0.0]]), instance=0)
+    env.park(torch.tensor([False, True]))
+    drive = torch.tensor([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    ended = []
+    for _ in range(8):
+        obs, _, term, trunc, _ = env.step(drive)
+        ended.append((bool(term[1] | trunc[1]), bool(term[0] | trunc[0])))
+    assert torch.equal(env.pose[1], start[1])  # held in place
+    assert not any(parked for parked, _ in ended)  # never ends an episode
+    assert any(active for _, active in ended)  # the other one times out as usual
+    assert int(obs["rgb"][1].abs().sum()) == 0 and float(obs["depth"][1].abs().sum()) == 0.0
+    assert int(obs["rgb"][0].sum()) > 0
+    env.reset()
+    assert not env.parked.any()

@@ -291,3 +291,24 @@ def test_sequence_windows_stay_inside_episodes(demos):
     ep = torch.from_numpy(arrays["episode"])
     idx = data.starts[:, None] + torch.arange(5)
     assert bool((ep[idx] == ep[idx[:, :1]]).all())
+
+
+def test_evaluation_counts_every_trial_and_skips_finished_envs(open_scene):
+    sizes: list[int] = []
+
+    class Still:
+        def reset(self, mask):
+            pass
+
+        def act(self, obs, ids=None):
+            sizes.append(obs["rgb"].shape[0] if ids is None else len(ids))
+            return torch.zeros(obs["rgb"].shape[0], 3)
+
+    res, records = evaluate_scene(
+        lambda env: Still(), "carter", open_scene, trials=5, num_envs=3, show_progress=False,
+        pool_size=1, episode_length=4,
+    )  # fmt: skip
+    # every episode times out after 4 steps: 3 envs run trials 1-3, then two run 4-5 and one is parked
+    assert res.trials == 5 and res.timeout_rate == 1.0
+    assert [r["travel_time"] for r in records] == pytest.approx([0.4] * 5)
+    assert sizes == [3] * 4 + [2] * 4

@@ -10,6 +10,7 @@ beside it.
 
 from __future__ import annotations
 
+import inspect
 import json
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass, replace
@@ -34,8 +35,16 @@ class Policy(Protocol):
         ...
 
     def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """(N, 3) commands from the robot-side observations."""
+        """(N, 3) commands from the robot-side observations.
+
+        A policy may also take ``ids`` (a 1-D tensor of env indices): then it needs to
+        compute only those rows (the others' commands are ignored and their state kept).
+        """
         ...
+
+
+def _takes_ids(policy: Policy) -> bool:
+    return "ids" in inspect.signature(policy.act).parameters
 
 
 class PolicyView(Mapping[str, torch.Tensor]):
@@ -92,8 +101,13 @@ def evaluate_scene(
     show_progress: bool = True,
     episode_length: int | None = None,
 ) -> tuple[SceneResult, list[dict[str, Any]]]:
-    """Run ``trials`` episodes (a fixed quota per env, so short episodes are not favoured).
+    """Run ``trials`` episodes on a batch of ``num_envs`` envs.
 
+    Whether an episode counts is decided when it starts: the first ``trials`` episodes to
+    start are counted, whatever their outcome, so short episodes are not favoured. An env
+    that finishes a counted episode once every trial has started is parked (frozen, not
+    rendered, and skipped by a policy whose ``act`` takes ``ids``), so the end of the
+    batch costs only the envs still running.
     ``episode_length`` (control steps) overrides the simulator's time-out (256 steps, 25.6 s).
     """
     n = min(num_envs, trials)
@@ -110,39 +124,51 @@ def evaluate_scene(
         cfg = replace(cfg, episode_length=episode_length)
     env = NavVecEnv(cfg)
     policy = make_policy(env)
-    quota = np.full(n, trials // n)
-    quota[: trials % n] += 1
-    counted = np.zeros(n, dtype=int)
+    takes_ids = _takes_ids(policy)
+    counting = torch.ones(n, dtype=torch.bool)
+    started = n
     records: list[dict[str, Any]] = []
     obs, _ = env.reset()
     policy.reset(torch.ones(n, dtype=torch.bool))
     bar = tqdm(
         total=trials, desc=f"eval {embodiment}/{scene}", disable=None if show_progress else True, leave=False
     )
-    while (counted < quota).any():
+    while counting.any():
+        view = PolicyView(obs)
         with torch.no_grad():
-            actions = policy.act(PolicyView(obs))
+            if takes_ids and not counting.all():
+                actions = policy.act(view, ids=torch.nonzero(counting).flatten())  # type: ignore[call-arg]
+            else:
+                actions = policy.act(view)
         obs, _, term, trunc, info = env.step(actions)
         done = term | trunc
         if done.any():
             ep = info["episode"]
+            finished = torch.zeros(n, dtype=torch.bool)
             for j, i in enumerate(ep["env_ids"].tolist()):
-                if counted[i] < quota[i]:
-                    counted[i] += 1
-                    records.append(
-                        {
-                            "scene": scene,
-                            "embodiment": embodiment,
-                            "trial": len(records),
-                            "success": bool(info["success"][i]),
-                            "collision": bool(info["collision"][i]),
-                            "fall": bool(info["fall"][i]),
-                            "timeout": bool(info["time_outs"][i]),
-                            "travel_time": float(ep["travel_time"][j]),
-                            "return": float(ep["return"][j]),
-                        }
-                    )
-                    bar.update(1)
+                if not counting[i]:
+                    continue
+                records.append(
+                    {
+                        "scene": scene,
+                        "embodiment": embodiment,
+                        "trial": len(records),
+                        "success": bool(info["success"][i]),
+                        "collision": bool(info["collision"][i]),
+                        "fall": bool(info["fall"][i]),
+                        "timeout": bool(info["time_outs"][i]),
+                        "travel_time": float(ep["travel_time"][j]),
+                        "return": float(ep["return"][j]),
+                    }
+                )
+                bar.update(1)
+                if started < trials:
+                    started += 1  # the episode this env starts now counts
+                else:
+                    finished[i] = True
+            if finished.any():
+                counting &= ~finished
+                env.park(finished)
             policy.reset(done)
     bar.close()
     env.close()

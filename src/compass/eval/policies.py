@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict
 
 from compass.eval.evaluate import Policy
-from compass.models.world_model import BaseNavigator, WorldState
+from compass.models.world_model import BaseNavigator, StepOutput, WorldState
 from compass.sim.env import NavVecEnv
 from compass.teacher.controller import Teacher
 
@@ -20,7 +20,11 @@ if TYPE_CHECKING:
 
 
 class BasePolicy:
-    """The stage-1 world model + policy in closed loop, with per-env recurrent state."""
+    """The stage-1 world model + policy in closed loop, with per-env recurrent state.
+
+    ``act(obs, ids)`` runs the model on the envs ``ids`` only (the others keep their state
+    and get a zero command): evaluation passes the envs still running a counted trial.
+    """
 
     def __init__(self, model: BaseNavigator, num_envs: int):
         self.model = model.eval()
@@ -31,11 +35,36 @@ class BasePolicy:
         self.state = self.state.masked(~mask)
 
     @torch.no_grad()
-    def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    def step(self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None = None) -> StepOutput:
+        """One model step for all envs, or for the rows ``ids`` (the output has those rows)."""
+        if ids is None:
+            out = self.model.step_obs(self.state, obs)
+            self.state = out.state
+            return out
+        sub = {key: obs[key][ids] for key in obs}
+        out = self.model.step_obs(WorldState(self.state.h[ids], self.state.z[ids]), sub)
+        h, z = self.state.h.clone(), self.state.z.clone()
+        h[ids], z[ids] = out.state.h, out.state.z
+        self.state = WorldState(h, z)
+        return out
+
+    def act(self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None = None) -> torch.Tensor:
         """Commands from camera, speed, route and previous action."""
-        out = self.model.step_obs(self.state, obs)
-        self.state = out.state
-        return out.action
+        return _scatter(self.step(obs, ids).action, ids, self.state.h.shape[0])
+
+
+def _scatter(rows: torch.Tensor, ids: torch.Tensor | None, n: int) -> torch.Tensor:
+    """Commands of the rows ``ids`` as an (n, 3) tensor, zeros elsewhere."""
+    if ids is None:
+        return rows
+    out = torch.zeros(n, rows.shape[1])
+    out[ids] = rows
+    return out
+
+
+def _p_hat(out: StepOutput, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None) -> torch.Tensor:
+    heading = obs["goal_heading"] if ids is None else obs["goal_heading"][ids]
+    return torch.cat([out.policy_state, heading], -1)
 
 
 class SpecialistPolicy:
@@ -51,17 +80,13 @@ class SpecialistPolicy:
         self.base.reset(mask)
 
     @torch.no_grad()
-    def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    def act(self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None = None) -> torch.Tensor:
         """Base command plus the residual computed from p_hat = [p_t, goal heading]."""
-        model = self.base.model
-        out = model.step_obs(self.base.state, obs)
-        self.base.state = out.state
-        p_hat = TensorDict(
-            {"policy": torch.cat([out.policy_state, obs["goal_heading"]], -1)},
-            batch_size=[out.action.shape[0]],
-        )
-        residual = self.actor(p_hat)
-        return out.action + residual if self.residual else residual
+        out = self.base.step(obs, ids)
+        p_hat = _p_hat(out, obs, ids)
+        residual = self.actor(TensorDict({"policy": p_hat}, batch_size=[p_hat.shape[0]]))
+        action = out.action + residual if self.residual else residual
+        return _scatter(action, ids, self.base.state.h.shape[0])
 
 
 class GeneralistPolicy:
@@ -81,13 +106,11 @@ class GeneralistPolicy:
         self.base.reset(mask)
 
     @torch.no_grad()
-    def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    def act(self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None = None) -> torch.Tensor:
         """The generalist's mean command."""
-        out = self.base.model.step_obs(self.base.state, obs)
-        self.base.state = out.state
-        p_hat = torch.cat([out.policy_state, obs["goal_heading"]], -1)
-        mean, _ = self.model(p_hat, self.embedding)
-        return mean
+        out = self.base.step(obs, ids)
+        mean, _ = self.model(_p_hat(out, obs, ids), self.embedding)
+        return _scatter(mean, ids, self.base.state.h.shape[0])
 
 
 class TeacherPolicy:

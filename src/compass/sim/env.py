@@ -151,6 +151,8 @@ class NavVecEnv:
         self.distance = torch.zeros(n)
         self.episode_return = torch.zeros(n)
         self.term_sums = {k: torch.zeros(n) for k in cfg.reward_weights}
+        self.parked = torch.zeros(n, dtype=torch.bool)
+        """Frozen envs (see ``park``); ``reset`` releases them."""
         self.timing = {"ray_s": 0.0, "step_s": 0.0, "render_s": 0.0}
         self._cam_rays = cfg.camera.camera_rays()
         self.engine: RayEngine | None = None
@@ -249,9 +251,20 @@ class NavVecEnv:
             self.rng = np.random.default_rng(seed)
             self.generator.manual_seed(seed)
             self.appearance = Appearance.sample(self.rng, self.num_envs)
+        self.parked[:] = False
         self._reset_envs(torch.arange(self.num_envs))
         obs = self.observe()
         return obs, {}
+
+    def park(self, mask: torch.Tensor) -> None:
+        """Freeze the envs where ``mask`` (N,) is True until the next ``reset``.
+
+        A parked env holds its pose, never ends an episode (so it draws no new tasks and
+        the others' task sequence does not depend on it) and is not rendered (its images
+        are zeros). Evaluation parks envs that have run their last counted trial, so the
+        end of a batch costs only the envs still running.
+        """
+        self.parked |= mask.to(torch.bool)
 
     def place(
         self,
@@ -319,6 +332,11 @@ class NavVecEnv:
             hit = self.collides(new_pose, self.instance)
             pose = torch.where((collided | hit)[:, None], pose, new_pose)
             collided |= hit
+        parked = self.parked
+        if parked.any():
+            pose = torch.where(parked[:, None], self.pose, pose)
+            collided &= ~parked
+            fell = fell & ~parked
         self.pose = pose
         self.prev_action = self.loco.clip(actions)
         self.step_count += 1
@@ -330,6 +348,7 @@ class NavVecEnv:
             & (velocity[:, 2].abs() < cfg.success_yaw_rate)
             & ~collided
             & ~fell
+            & ~parked
         )
         if cfg.heading_tolerance is not None:
             err = torch.atan2(
@@ -347,7 +366,7 @@ class NavVecEnv:
             rewards += value
         self.episode_return += rewards
         terminated = reached | collided | fell
-        truncated = (self.step_count >= cfg.episode_length) & ~terminated
+        truncated = (self.step_count >= cfg.episode_length) & ~terminated & ~parked
         done = terminated | truncated
         infos: dict = {
             "reward_terms": terms,
@@ -432,6 +451,10 @@ class NavVecEnv:
         pose, goal = self.pose[ids], self.goal[ids]
         route, mask = self._route(pose, goal)
         rel = goal[:, 2] - pose[:, 2]
+        if env_ids is None and self.parked.any():
+            images = self._render_unparked()
+        else:
+            images = self._render(env_ids)
         return {
             "speed": self.loco.velocity[ids].clone(),
             "route": route,
@@ -440,8 +463,20 @@ class NavVecEnv:
             "prev_action": self.prev_action[ids].clone(),
             "pose": pose.clone(),
             "goal": goal.clone(),
-            **self._render(env_ids),
+            **images,
         }
+
+    def _render_unparked(self) -> dict[str, torch.Tensor]:
+        """Images of every env, rendering only the unparked ones (parked ones are zeros)."""
+        active = torch.nonzero(~self.parked).flatten()
+        part = self._render(active) if active.numel() else self._render(torch.arange(1))
+        out = {}
+        for key, value in part.items():
+            full = torch.zeros((self.num_envs, *value.shape[1:]), dtype=value.dtype)
+            if active.numel():
+                full[active] = value
+            out[key] = full
+        return out
 
     def close(self) -> None:
         """Release the ray engine's threads."""

@@ -1,0 +1,62 @@
+"""Closed-loop evaluation cost: wall time per cell, as ``compass pipeline`` evaluates.
+
+Evaluates one policy folder (base, specialist or generalist) on each robot and scene
+with the preset's trial counts, batch size and camera, and prints one JSON object per
+cell and a total. Run it on two checkouts to compare evaluation schemes:
+
+    python benchmarks/eval_throughput.py --policy runs/standard/il [--embodiments h1,spot]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+from compass.eval.evaluate import evaluate_scene
+from compass.eval.policies import policy_factory
+from compass.presets import get_preset
+from compass.sim.camera import CameraCfg
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", default="runs/standard/il")
+    parser.add_argument("--preset", default="standard")
+    parser.add_argument("--embodiments", default="h1,spot")
+    parser.add_argument(
+        "--scenes", default=None, help="comma list (default: the preset's, held out included)"
+    )
+    args = parser.parse_args()
+    cfg = get_preset(args.preset)
+    e = cfg.eval
+    scenes = args.scenes.split(",") if args.scenes else [*e.scenes, *e.held_out_scenes]
+    name, factory = policy_factory(args.policy)
+    camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
+    total, trials_total = 0.0, 0
+    for embodiment in args.embodiments.split(","):
+        for scene in scenes:
+            trials = e.held_out_trials if scene in e.held_out_scenes and e.held_out_trials else e.trials
+            t0 = time.perf_counter()
+            res, records = evaluate_scene(
+                factory, embodiment, scene, trials, num_envs=e.num_envs, seed=e.seed, camera=camera,
+                pool_size=e.pool_size, show_progress=False, episode_length=e.episode_length,
+            )  # fmt: skip
+            wall = time.perf_counter() - t0
+            total += wall
+            trials_total += res.trials
+            sim_s = sum(r["travel_time"] for r in records)
+            cell = {"model": name, "embodiment": embodiment, "scene": scene, "trials": res.trials}
+            print(json.dumps({**cell, "wall_s": round(wall, 2), "sim_s_per_wall_s": round(sim_s / wall, 1),
+                              "sr": res.sr}), flush=True)  # fmt: skip
+    summary = {
+        "total_wall_s": round(total, 1),
+        "trials": trials_total,
+        "trials_per_s": round(trials_total / total, 2),
+    }
+    print(json.dumps({**summary, "num_envs": e.num_envs, "cpus": os.cpu_count()}), flush=True)
+
+
+if __name__ == "__main__":
+    main()
