@@ -154,3 +154,17 @@ def test_ppo_raises_the_return_on_a_trivial_open_scene(base_run, tmp_path):
     first, late = rewards[0], sum(rewards[3:]) / 3
     assert first < 0, rewards  # the base alone moves away from the goal
     assert late > first + 0.15, rewards  # measured: about +0.4 m per step better
+
+
+def test_depth_critic_pools_to_the_nearest_obstacle():
+    from compass.models.residual import min_pool
+
+    depth = torch.full((2, 1, 6, 8), 20.0)
+    depth[0, 0, 1, 2] = 0.7  # one near pixel in block (0, 0) of env 0
+    depth[1, 0, 5, 7] = 3.0  # last (partial) block row and column of env 1
+    pooled = min_pool(depth, 4)
+    assert pooled.shape == (2, 1, 2, 2)
+    expected = torch.full((2, 1, 2, 2), 20.0)
+    expected[0, 0, 0, 0], expected[1, 0, 1, 1] = 0.7, 3.0
+    assert torch.equal(pooled, expected)
+    assert torch.equal(min_pool(depth, 1), depth)

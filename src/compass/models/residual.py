@@ -6,7 +6,8 @@ heading, so the copied layers start from the base's own features), then a copy o
 policy's command head with its last layer zeroed, so at initialisation ``a_res = 0`` exactly
 and base + residual equals the base.
 The Gaussian has a state-independent std (init 0.1). The critic is an MLP on p_hat, or a
-small CNN on the privileged depth image (the paper's ablation).
+small CNN on the privileged depth image (the paper's ablation), min-pooled 4x by default so
+that its PPO update costs about as much as the MLP critic's on a CPU.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import copy
 
 import torch
+import torch.nn.functional as F
 from rsl_rl.models import MLPModel
 from rsl_rl.modules import HiddenState
 from tensordict import TensorDict
@@ -63,18 +65,28 @@ class ResidualActor(MLPModel):
             p.requires_grad_(True)
 
 
+def min_pool(depth: torch.Tensor, k: int) -> torch.Tensor:
+    """(N, 1, H, W) depth -> (N, 1, ceil(H/k), ceil(W/k)): the nearest depth in each k x k block."""
+    return depth if k <= 1 else -F.max_pool2d(-depth, k, ceil_mode=True)
+
+
 class DepthCritic(nn.Module):
     """Value function on the privileged depth image (N, H, W) concatenated with p_hat."""
 
     is_recurrent: bool = False
 
     def __init__(
-        self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int
+        self,
+        obs: TensorDict,
+        obs_groups: dict[str, list[str]],
+        obs_set: str,
+        output_dim: int,
+        pool: int = 1,
     ) -> None:
         super().__init__()
         self.obs_groups = obs_groups[obs_set]
-        depth = obs["depth"]
-        _, h, w = depth.shape
+        self.pool = pool
+        """The depth image is min-pooled by this factor first (nearest obstacle per block)."""
         self.cnn = nn.Sequential(
             nn.Conv2d(1, 16, 5, 2, 2),
             nn.ELU(),
@@ -96,7 +108,7 @@ class DepthCritic(nn.Module):
         stochastic_output: bool = False,
     ) -> torch.Tensor:
         """Value (N, 1)."""
-        depth = torch.log(obs["depth"].float().clamp_min(0.1))[:, None]
+        depth = torch.log(min_pool(obs["depth"].float()[:, None], self.pool).clamp_min(0.1))
         vec = [obs[g] for g in self.obs_groups if g != "depth"]
         return self.head(torch.cat([self.cnn(depth), *vec], -1))
 

@@ -47,6 +47,8 @@ class ResidualPPOCfg:
     residual: bool = True
     """False: RL from scratch (same trainer and latent state, no base action)."""
     depth_critic: bool = False
+    depth_critic_pool: int = 4
+    """The depth critic's CNN sees the depth image min-pooled by this factor (1: full size)."""
     goal_distance: tuple[float, float] = (2.0, 5.0)
     """Start-to-goal distance range, metres (the evaluation task's 2-5 m)."""
     curriculum: bool = False
@@ -109,7 +111,7 @@ def build_models(
     actor = ResidualActor(obs, groups, "actor", 3, base, init_std=std, zero_last_layer=cfg.residual)
     critic: nn.Module
     if cfg.depth_critic:
-        critic = DepthCritic(obs, groups, "critic", 1)
+        critic = DepthCritic(obs, groups, "critic", 1, pool=cfg.depth_critic_pool)
     else:
         critic = MLPModel(obs, groups, "critic", 1, hidden_dims=(256, 256), activation="elu")
     return actor, critic
