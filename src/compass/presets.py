@@ -59,7 +59,7 @@ class PipelineCfg:
     video_scene: str = "warehouse_multi_rack"
     video_steps: int = 300
     ablations: bool = False
-    """Also run the paper's Table 2-3 ablations (``compass pipeline --ablations``; ~50 min on standard)."""
+    """Also run the paper's Table 2-3 ablations (``compass pipeline --ablations``; 28 min on standard, 2 cores)."""
     ablation_robot: str = "h1"
     rl_ablations: tuple[str, ...] = ("curriculum", "depth_critic", "warehouse_only")
     """Which Table 2 switches the ablations stage trains (see ``pipeline.RL_ABLATIONS``)."""
@@ -86,8 +86,6 @@ PRESETS: dict[str, PipelineCfg] = {
         record_specialists=SpecialistRecordCfg(episodes=256, num_envs=32, pool_size=16),
         distill=DistillCfg(steps=4000),
         eval=EvalCfg(trials=128, num_envs=32, held_out_trials=64),
-        # the depth critic's CNN makes a PPO iteration ~15x slower on 2 cores (~100 min at this budget)
-        rl_ablations=("curriculum", "warehouse_only"),
     ),
     "paper": PipelineCfg(
         name="paper",
