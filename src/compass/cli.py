@@ -119,9 +119,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
 def cmd_demos_record(args: argparse.Namespace) -> int:
     """``compass demos record``: teacher demonstrations to HDF5 (resumable)."""
-    from tqdm import tqdm
-
     from compass.data.demos import RecordCfg, record_demos
+    from compass.progress import progress_bar
 
     out = Path(args.out)
     _check_suffix(out, (".h5", ".hdf5"), "a demonstration file")
@@ -137,11 +136,10 @@ def cmd_demos_record(args: argparse.Namespace) -> int:
     )
     if args.force and out.exists():
         out.unlink()
-    bar = tqdm(total=cfg.episodes, desc="demos", unit="ep")
+    bar = progress_bar(total=cfg.episodes, desc="demos", unit="ep")
 
     def progress(done: int, total: int) -> None:
-        bar.n = done
-        bar.refresh()
+        bar.update(done - bar.n)
 
     record_demos(cfg, out, progress=progress)
     bar.close()
@@ -323,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     pipeline.add_argument(
         "--ablations",
         action="store_true",
-        help="also run the paper's Table 2-3 ablations (standard: ~35 min)",
+        help="also run the paper's Table 2-3 ablations (standard: 28 min on 2 cores)",
     )
 
     bench = commands.add_parser(

@@ -17,8 +17,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
-
 from compass.config import ConfigError, save_yaml
 from compass.data.demos import load_demos, record_demos
 from compass.data.specialists import load_specialist_data, record_specialist
@@ -26,6 +24,7 @@ from compass.eval.benchmark import write_benchmark
 from compass.eval.evaluate import evaluate, format_table, write_trials_csv
 from compass.eval.policies import policy_factory
 from compass.presets import PipelineCfg
+from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
 from compass.train.checkpoint import latest_checkpoint, read_meta
 from compass.train.distill import train_distill
@@ -50,11 +49,10 @@ def _demos_path(root: Path) -> Path:
 
 
 def _run_demos(cfg: PipelineCfg, root: Path) -> None:
-    bar = tqdm(total=cfg.record.episodes, desc="demos", unit="ep")
+    bar = progress_bar(total=cfg.record.episodes, desc="demos", unit="ep")
 
     def progress(done: int, total: int) -> None:
-        bar.n = done
-        bar.refresh()
+        bar.update(done - bar.n)
 
     record_demos(cfg.record, _demos_path(root), progress=progress)
     bar.close()

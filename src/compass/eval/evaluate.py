@@ -19,8 +19,8 @@ from typing import Any, Protocol
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
+from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
 from compass.sim.env import POLICY_KEYS, NavVecEnv, SimCfg
 
@@ -130,9 +130,7 @@ def evaluate_scene(
     records: list[dict[str, Any]] = []
     obs, _ = env.reset()
     policy.reset(torch.ones(n, dtype=torch.bool))
-    bar = tqdm(
-        total=trials, desc=f"eval {embodiment}/{scene}", disable=None if show_progress else True, leave=False
-    )
+    bar = progress_bar(show=show_progress, total=trials, desc=f"eval {embodiment}/{scene}", leave=False)
     while counting.any():
         view = PolicyView(obs)
         with torch.no_grad():

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from compass.config import ConfigError, from_dict, save_yaml, to_dict
 from compass.data.specialists import load_specialist_data
@@ -22,6 +21,7 @@ from compass.models.generalist import (
     onehot_embedding,
     physical_embedding,
 )
+from compass.progress import progress_bar
 from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.train.checkpoint import (
     latest_checkpoint,
@@ -104,10 +104,10 @@ def train_distill(
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, cfg.steps // 4), gamma=0.5)
     g = torch.Generator().manual_seed(cfg.seed)
-    bar = tqdm(
+    bar = progress_bar(
         range(cfg.steps),
+        show=show_progress,
         desc=f"distill {cfg.embedding}/{cfg.loss}/{cfg.data}",
-        disable=None if show_progress else True,
     )
     for _ in bar:
         idx = torch.randint(len(p_hat), (cfg.batch_size,), generator=g)
@@ -120,7 +120,7 @@ def train_distill(
         loss.backward()
         opt.step()
         sched.step()
-        bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
+        bar.set_postfix(loss=f"{float(loss.detach()):.4f}", refresh=False)
     meta = {
         "kind": "generalist",
         "config": to_dict(cfg),

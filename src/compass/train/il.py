@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 import torch
 from torch.utils.tensorboard import SummaryWriter
-from tqdm import tqdm
 
 from compass.config import save_yaml, to_dict
 from compass.data.demos import load_demos
 from compass.models.world_model import BaseNavigator, WorldModelCfg, balanced_kl, semantic_loss
+from compass.progress import progress_bar
 from compass.sim.semantics import NUM_CLASSES
 from compass.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 
@@ -224,12 +224,12 @@ def train_il(
         if "sampler_rng" in extra:
             gen.set_state(extra["sampler_rng"])
     writer = SummaryWriter(str(out_dir / "tb"))
-    bar = tqdm(
+    bar = progress_bar(
         range(start, cfg.steps),
+        show=show_progress,
         initial=start,
         total=cfg.steps,
         desc="train il",
-        disable=None if show_progress else True,
     )
     t0, frames = time.perf_counter(), 0
     for step in bar:
@@ -256,6 +256,7 @@ def train_il(
                 loss=f"{scalars['train/total']:.3f}",
                 act=f"{scalars['train/action']:.3f}",
                 fps=f"{fps:.0f}",
+                refresh=False,
             )
         done = step + 1
         if done % cfg.eval_every == 0 or done == cfg.steps:

@@ -20,11 +20,11 @@ from rsl_rl.algorithms import PPO
 from rsl_rl.storage import RolloutStorage
 from torch import nn
 from torch.utils.tensorboard import SummaryWriter
-from tqdm import tqdm
 
 from compass.config import from_dict, save_yaml, to_dict
 from compass.models.residual import DepthCritic, ResidualActor
 from compass.models.world_model import BaseNavigator
+from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
 from compass.sim.env import SimCfg
 from compass.train.checkpoint import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
@@ -178,12 +178,12 @@ def train_residual(
         alg.learning_rate = float(saved["learning_rate"])
     writer = SummaryWriter(str(out_dir / "tb"))
     obs = env.get_observations()
-    bar = tqdm(
+    bar = progress_bar(
         range(start, cfg.iterations),
+        show=show_progress,
         initial=start,
         total=cfg.iterations,
         desc=f"rl {cfg.embodiment}",
-        disable=None if show_progress else True,
     )
     history: list[dict[str, float]] = []
     for it in bar:
@@ -246,6 +246,7 @@ def train_residual(
             sr=f"{stats.get('episode/sr', float('nan')):.2f}",
             std=f"{stats['policy/std']:.3f}",
             sps=f"{stats['perf/env_steps_per_s']:.0f}",
+            refresh=False,
         )
         if on_iteration is not None:
             on_iteration(it + 1, stats)
