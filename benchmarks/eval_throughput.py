@@ -37,7 +37,7 @@ def main() -> None:
     total, trials_total = 0.0, 0
     for embodiment in args.embodiments.split(","):
         for scene in scenes:
-            trials = e.held_out_trials if scene in e.held_out_scenes and e.held_out_trials else e.trials
+            trials = e.trials_for(scene)
             t0 = time.perf_counter()
             res, records = evaluate_scene(
                 factory, embodiment, scene, trials, num_envs=e.num_envs, seed=e.seed, camera=camera,

@@ -110,7 +110,7 @@ def evaluate_cell(
             name,
             embodiment,
             [scene],
-            e.held_out_trials if scene in e.held_out_scenes and e.held_out_trials else e.trials,
+            e.trials_for(scene),
             num_envs=e.num_envs,
             seed=e.seed,
             camera=camera,

@@ -36,6 +36,12 @@ class EvalCfg:
     episode_length: int | None = None
     """Time-out in control steps (None: the simulator's 256 steps = 25.6 s)."""
 
+    def trials_for(self, scene: str) -> int:
+        """Trials per cell of ``scene``: ``held_out_trials`` for a held-out family if set."""
+        if scene in self.held_out_scenes and self.held_out_trials:
+            return self.held_out_trials
+        return self.trials
+
 
 @dataclass(frozen=True)
 class PipelineCfg:

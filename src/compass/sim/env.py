@@ -469,12 +469,10 @@ class NavVecEnv:
     def _render_unparked(self) -> dict[str, torch.Tensor]:
         """Images of every env, rendering only the unparked ones (parked ones are zeros)."""
         active = torch.nonzero(~self.parked).flatten()
-        part = self._render(active) if active.numel() else self._render(torch.arange(1))
         out = {}
-        for key, value in part.items():
+        for key, value in self._render(active).items():  # an empty ``active`` renders nothing
             full = torch.zeros((self.num_envs, *value.shape[1:]), dtype=value.dtype)
-            if active.numel():
-                full[active] = value
+            full[active] = value
             out[key] = full
         return out
 
