@@ -13,10 +13,8 @@ import argparse
 import json
 
 import numpy as np
-import torch
 
 from compass.sim.env import NavVecEnv, SimCfg
-from compass.sim.occupancy import segment_blocked, traversable
 from compass.sim.scenes import EVAL_FAMILIES
 
 
@@ -26,15 +24,10 @@ def blocked_fraction(family: str, embodiment: str, tasks: int, pool: int, seed: 
     env = NavVecEnv(
         SimCfg(num_envs=n, scene=family, embodiment=embodiment, pool_size=pool, render=False, seed=seed)
     )
-    free = [traversable(inst.omap, env.embodiment) for inst in env.instances]
     blocked = 0
     for _ in range(max(1, tasks // n)):
         env.reset()
-        for k, inst in enumerate(env.instances):
-            ids = torch.nonzero(env.instance == k).flatten().numpy()
-            if ids.size:
-                a, b = env.pose[ids, :2].numpy(), env.goal[ids, :2].numpy()
-                blocked += int(segment_blocked(free[k], inst.omap, a, b).sum())
+        blocked += int(env.route_blocked.sum())  # straight line leaves the robot's traversable cells
     return blocked / (max(1, tasks // n) * n)
 
 

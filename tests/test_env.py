@@ -147,6 +147,59 @@ def test_route_observation(open_scene):
     assert torch.allclose(obs["goal_heading"][0], torch.tensor([0.0, -1.0]), atol=1e-5)
 
 
+def test_planned_route_goes_around_a_wall_and_blocked_lines_are_flagged(tmp_path):
+    # a wall between start and goal with gaps only at its ends (y < 2 and y > 10)
+    scene = write_scene(tmp_path / "wall.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 8.0, 2.0]}])
+    start, goal = torch.tensor([[4.5, 6.0, 0.0]]), torch.tensor([[7.5, 6.0, 0.0]])
+    straight = make_env(scene, render=False)
+    obs = straight.place([0], start, goal, instance=0)
+    assert bool(straight.route_blocked[0])
+    assert torch.allclose(obs["route"][0, 0], torch.tensor([0.0, 0.0, 1.0, 0.0]), atol=1e-5)
+    planned = make_env(scene, render=False, route="planned")
+    obs = planned.place([0], start, goal, instance=0)
+    route, mask = obs["route"][0], obs["route_mask"][0]
+    assert bool(mask.all())  # the detour is longer than 10 one-metre segments
+    lengths = torch.linalg.norm(route[:, 2:] - route[:, :2], dim=1)
+    assert float(lengths.max()) <= 1.0 + 1e-4 and float(lengths.sum()) > 8.5  # 1 m of path each
+    assert torch.allclose(route[0, :2], torch.zeros(2), atol=1e-5)
+    # it passes an end of the wall (world y 2..10 = robot y -4..4; x 5.9..6.1 = robot 1.4..1.6)
+    t = torch.linspace(0, 1, 21)[None, :, None]
+    pts = (route[:, None, :2] + t * (route[:, None, 2:] - route[:, None, :2])).reshape(-1, 2)
+    assert float(pts[:, 1].abs().max()) > 4.0
+    in_wall = ((pts[:, 0] - 1.5).abs() < 0.3) & (pts[:, 1].abs() < 4.0)
+    assert not bool(in_wall.any())
+    # an open line is not flagged, and the flag reaches the episode's info
+    obs = planned.place([0], start, torch.tensor([[2.0, 6.0, 0.0]]), instance=0)
+    assert not bool(planned.route_blocked[0])
+    planned.place([0], start, goal, instance=0)
+    planned.step_count[0] = planned.cfg.episode_length - 1
+    _, _, _, trunc, info = planned.step(torch.zeros(1, 3))
+    assert bool(trunc[0]) and info["episode"]["route_blocked"].tolist() == [True]
+
+
+def test_proximity_term_measures_clearance_to_the_nearest_wall(tmp_path):
+    # a wall whose face is at x = 5.9; Carter's box footprint reaches length/2 ahead
+    scene = write_scene(tmp_path / "wall.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 8.0, 2.0]}])
+    weights = {
+        "progress": 10.0,
+        "goal_reached": 200.0,
+        "collision": -100.0,
+        "fall": -100.0,
+        "proximity": -2.0,
+    }
+    env = make_env(scene, render=False, reward_weights=weights)
+    front = 0.5 * env.embodiment.footprint.length
+    for gap, expected in ((1.0, 0.0), (0.15, 1.0 - 0.15 / 0.3)):
+        x = 5.9 - front - gap
+        env.place([0], torch.tensor([[x, 6.0, 0.0]]), torch.tensor([[x - 3.0, 6.0, 0.0]]), instance=0)
+        clear = float(env.clearance(env.pose, env.instance)[0])
+        assert abs(clear - gap) <= 0.08, (gap, clear)  # within about one 5 cm cell
+        _, _, _, _, info = env.step(torch.zeros(1, 3))
+        assert abs(float(info["reward_terms"]["proximity"][0]) + 2.0 * expected) <= 2.0 * 0.08 / 0.3
+    with pytest.raises(RuntimeError, match="proximity"):
+        make_env(scene, render=False).clearance(env.pose, env.instance)
+
+
 def test_bad_actions_raise_one_line_errors(open_scene):
     env = make_env(open_scene, n=2, render=False)
     env.reset()

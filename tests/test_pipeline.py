@@ -51,6 +51,7 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     assert all({"model", "embodiment", "scene", "sr", "wtt"} <= set(c) for c in cells)
     assert (root / "results" / "base_h1.csv").read_text().startswith("scene,embodiment,trial,success")
     assert "hospital (held out)" in out and "hospital SR" in table
+    assert "| h1 | residual RL specialist | " in table.split("line to the goal is clear")[1]
     for model, emb in cfg.videos:
         assert (root / "benchmark" / "videos" / f"{model}_{emb}.mp4").stat().st_size > 0
     timings = json.loads((root / "timings.json").read_text())

@@ -10,7 +10,7 @@ import torch
 
 from compass.data.demos import DatasetError, RecordCfg, load_demos, record_demos
 from compass.eval.evaluate import PolicyView, evaluate_scene, weighted_travel_time
-from compass.eval.policies import BasePolicy
+from compass.eval.policies import BasePolicy, TeacherPolicy
 from compass.models.world_model import BaseNavigator, WorldModelCfg, balanced_kl
 from compass.sim.env import POLICY_KEYS
 from compass.teacher.controller import Teacher
@@ -312,3 +312,19 @@ def test_evaluation_counts_every_trial_and_skips_finished_envs(open_scene):
     assert res.trials == 5 and res.timeout_rate == 1.0
     assert [r["travel_time"] for r in records] == pytest.approx([0.4] * 5)
     assert sizes == [3] * 4 + [2] * 4
+
+
+def test_evaluation_splits_sr_by_whether_the_straight_line_is_blocked(tmp_path):
+    # a room split by a wall with gaps at its ends: some tasks need a detour, some do not
+    scene = write_scene(tmp_path / "wall.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 8.0, 2.0]}])
+    res, records = evaluate_scene(
+        lambda env: TeacherPolicy(env), "carter", scene, trials=16, num_envs=8, show_progress=False,
+        pool_size=1, seed=3,
+    )  # fmt: skip
+    blocked = [r for r in records if r["route_blocked"]]
+    clear = [r for r in records if not r["route_blocked"]]
+    assert blocked and clear
+    assert res.route_blocked_rate == pytest.approx(len(blocked) / 16)
+    assert res.sr_route_blocked == pytest.approx(np.mean([r["success"] for r in blocked]))
+    assert res.sr_route_clear == pytest.approx(np.mean([r["success"] for r in clear]))
+    assert res.sr_route_blocked > 0.5  # the teacher plans round the wall

@@ -172,6 +172,7 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
         residual=not args.scratch,
         depth_critic=args.depth_critic,
         curriculum=args.curriculum,
+        route=args.route,
     )
     if args.iterations is not None:
         cfg = dataclasses.replace(cfg, iterations=args.iterations)
@@ -224,6 +225,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         out=out,
         num_envs=args.num_envs,
         seed=args.seed,
+        route=args.route,
     )
     print(format_table(report))
     if out is not None:
@@ -369,6 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--depth-critic", action="store_true", help="critic on the privileged depth image")
     rl.add_argument("--curriculum", action="store_true", help="goal-distance curriculum")
     rl.add_argument(
+        "--route", choices=("straight", "planned"), default="straight", help="route in training (planned: A*)"
+    )
+    rl.add_argument(
         "--set",
         action="append",
         default=[],
@@ -404,6 +409,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--trials", type=int, default=128)
     ev.add_argument("--num-envs", type=int, default=16)
     ev.add_argument("--seed", type=int, default=1000)
+    ev.add_argument(
+        "--route",
+        choices=("straight", "planned"),
+        default="straight",
+        help="route the policy sees: the straight line (the paper) or an A* path (hierarchical stack)",
+    )
     ev.add_argument("--out", default=None, help="write the JSON result file here")
     ev.set_defaults(handler=cmd_eval)
 

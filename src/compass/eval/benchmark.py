@@ -59,6 +59,41 @@ def table_markdown(cells: list[dict[str, Any]], scenes: list[str], embodiments: 
     return "\n".join(lines)
 
 
+def route_split_markdown(cells: list[dict[str, Any]], scenes: list[str], embodiments: list[str]) -> str:
+    """SR over ``scenes`` pooled by whether the task's straight line was clear or blocked.
+
+    A blocked line means the goal needs a detour the straight route does not show; this is
+    where policies given the paper's simplified route fail. Cells from reports written
+    before the split was recorded are left out.
+    """
+    lines = [
+        "| robot | model | tasks with a blocked line | SR, line clear | SR, line blocked |",
+        "|---|---|---|---|---|",
+    ]
+    for emb in embodiments:
+        for model in MODEL_ORDER:
+            row = [
+                c
+                for c in cells
+                if c["model"] == model and c["embodiment"] == emb and c["scene"] in scenes
+                and c.get("route_blocked_rate") is not None
+            ]  # fmt: skip
+            if not row:
+                continue
+            n = sum(c["trials"] for c in row)
+            n_blocked = sum(c["trials"] * c["route_blocked_rate"] for c in row)
+            won = {True: 0.0, False: 0.0}
+            for c in row:
+                nb = c["trials"] * c["route_blocked_rate"]
+                won[True] += nb * (c["sr_route_blocked"] or 0.0)
+                won[False] += (c["trials"] - nb) * (c["sr_route_clear"] or 0.0)
+            clear = "–" if n - n_blocked < 0.5 else f"{100 * won[False] / (n - n_blocked):.1f}"
+            blocked = "–" if n_blocked < 0.5 else f"{100 * won[True] / n_blocked:.1f}"
+            label = MODEL_LABELS.get(model, model)
+            lines.append(f"| {emb} | {label} | {100 * n_blocked / n:.0f} % | {clear} | {blocked} |")
+    return "\n".join(lines) if len(lines) > 2 else ""
+
+
 def bar_plots(
     cells: list[dict[str, Any]], scenes: list[str], embodiments: list[str], out_dir: Path
 ) -> list[Path]:
@@ -105,6 +140,11 @@ def write_benchmark(
     cells = collect(results_dir)
     (out_dir / "results.json").write_text(json.dumps(cells, indent=1))
     table = out_dir / "table.md"
-    table.write_text(table_markdown(cells, scenes, embodiments) + "\n")
+    text = table_markdown(cells, scenes, embodiments) + "\n"
+    split = route_split_markdown(cells, scenes, embodiments)
+    if split:
+        text += "\nSR by whether the straight line to the goal is clear (pooled over the scenes above):\n\n"
+        text += split + "\n"
+    table.write_text(text)
     bar_plots(cells, scenes, embodiments, out_dir)
     return table

@@ -77,6 +77,12 @@ class SceneResult:
     collision_rate: float
     fall_rate: float
     timeout_rate: float
+    route_blocked_rate: float | None = None
+    """Share of trials whose straight start->goal line is blocked (the goal needs a detour)."""
+    sr_route_clear: float | None = None
+    """SR on the trials whose straight line is clear (None: no such trial)."""
+    sr_route_blocked: float | None = None
+    """SR on the trials whose straight line is blocked (None: no such trial)."""
 
 
 def weighted_travel_time(
@@ -100,6 +106,7 @@ def evaluate_scene(
     pool_size: int = 8,
     show_progress: bool = True,
     episode_length: int | None = None,
+    route: str = "straight",
 ) -> tuple[SceneResult, list[dict[str, Any]]]:
     """Run ``trials`` episodes on a batch of ``num_envs`` envs.
 
@@ -108,7 +115,8 @@ def evaluate_scene(
     that finishes a counted episode once every trial has started is parked (frozen, not
     rendered, and skipped by a policy whose ``act`` takes ``ids``), so the end of the
     batch costs only the envs still running.
-    ``episode_length`` (control steps) overrides the simulator's time-out (256 steps, 25.6 s).
+    ``episode_length`` (control steps) overrides the simulator's time-out (256 steps, 25.6 s);
+    ``route`` is the simulator's route (``straight``, the paper's, or ``planned``: A*).
     """
     n = min(num_envs, trials)
     cfg = SimCfg(
@@ -119,6 +127,7 @@ def evaluate_scene(
         camera=camera or CameraCfg(),
         seed=seed,
         final_observation=False,
+        route=route,  # type: ignore[arg-type]
     )
     if episode_length is not None:
         cfg = replace(cfg, episode_length=episode_length)
@@ -157,6 +166,7 @@ def evaluate_scene(
                         "timeout": bool(info["time_outs"][i]),
                         "travel_time": float(ep["travel_time"][j]),
                         "return": float(ep["return"][j]),
+                        "route_blocked": bool(ep["route_blocked"][j]),
                     }
                 )
                 bar.update(1)
@@ -181,8 +191,20 @@ def evaluate_scene(
         collision_rate=sum(r["collision"] for r in records) / k,
         fall_rate=sum(r["fall"] for r in records) / k,
         timeout_rate=sum(r["timeout"] for r in records) / k,
+        **_route_split(records),
     )
     return result, records
+
+
+def _route_split(records: list[dict[str, Any]]) -> dict[str, float | None]:
+    """Share of blocked straight lines and the SR on clear / blocked ones."""
+    blocked = [r["success"] for r in records if r["route_blocked"]]
+    clear = [r["success"] for r in records if not r["route_blocked"]]
+    return {
+        "route_blocked_rate": len(blocked) / len(records),
+        "sr_route_clear": float(np.mean(clear)) if clear else None,
+        "sr_route_blocked": float(np.mean(blocked)) if blocked else None,
+    }
 
 
 def evaluate(
@@ -230,7 +252,7 @@ def closed_loop(policy: Policy) -> Callable[[Mapping[str, torch.Tensor], NavVecE
 
 
 def write_trials_csv(records: list[dict[str, Any]], path: Path) -> None:
-    """Per-trial rows (scene, trial, success, collision, fall, timeout, travel time, return)."""
+    """Per-trial rows (scene, trial, success, collision, fall, timeout, travel time, return, route blocked)."""
     import csv
 
     if not records:
@@ -241,16 +263,24 @@ def write_trials_csv(records: list[dict[str, Any]], path: Path) -> None:
         writer.writerows(records)
 
 
+def _pct(value: float | None, digits: int = 1) -> str:
+    return "–" if value is None else f"{100 * value:.{digits}f}%"
+
+
 def format_table(report: Mapping[str, Any]) -> str:
     """A small Markdown table of one evaluation report."""
     lines = [
         f"policy {report['policy']} on {report['embodiment']}",
-        "| scene | trials | SR | WTT (640) | mean t_s | coll | fall | timeout |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scene | trials | SR | WTT (640) | mean t_s | coll | fall | timeout | line blocked | SR clear / blocked |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in report["results"]:
         wtt = "–" if r["wtt"] is None else f"{r['wtt']:.0f}"
         mt = "–" if r["mean_success_time"] is None else f"{r['mean_success_time']:.1f}"
         rates = " | ".join(f"{100 * r[k]:.0f}%" for k in ("collision_rate", "fall_rate", "timeout_rate"))
-        lines.append(f"| {r['scene']} | {r['trials']} | {100 * r['sr']:.1f}% | {wtt} | {mt} | {rates} |")
+        split = " / ".join(_pct(r.get(k)) for k in ("sr_route_clear", "sr_route_blocked"))
+        lines.append(
+            f"| {r['scene']} | {r['trials']} | {100 * r['sr']:.1f}% | {wtt} | {mt} | {rates} "
+            f"| {_pct(r.get('route_blocked_rate'), 0)} | {split} |"
+        )
     return "\n".join(lines)

@@ -12,8 +12,9 @@ key                shape / dtype       meaning
 =================  ==================  =====================================================
 ``rgb``            (N, H, W, 3) uint8  camera image
 ``speed``          (N, 3) float32      measured body velocity (vx, vy, wz)
-``route``          (N, 10, 4) float32  straight route to the goal in 1 m segments, robot
-                                       frame, (start xy, end xy), zero-padded
+``route``          (N, 10, 4) float32  route to the goal in 1 m segments, robot frame,
+                                       (start xy, end xy), zero-padded: the straight
+                                       line, or the A* path (``SimCfg.route``)
 ``route_mask``     (N, 10) bool        which route segments are real
 ``goal_heading``   (N, 2) float32      (cos, sin) of goal yaw minus robot yaw
 ``prev_action``    (N, 3) float32      last (clipped) command
@@ -29,6 +30,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import torch
@@ -42,11 +44,15 @@ from compass.sim.occupancy import (
     OccupancyMap,
     connected_components,
     occupancy_for,
+    segment_blocked,
     traversable,
 )
 from compass.sim.raycast import RayEngine, build_world, make_ray_engine
 from compass.sim.rewards import REWARD_TERMS, StepState
 from compass.sim.scenes import Scene, make_scene
+
+if TYPE_CHECKING:
+    from compass.teacher.planner import RoutePlanner
 
 POLICY_KEYS = ("rgb", "speed", "route", "route_mask", "goal_heading", "prev_action")
 """Observations a real robot has; policies may read only these."""
@@ -89,6 +95,10 @@ class SimCfg:
     reward_weights: dict[str, float] = field(default_factory=_default_rewards)
     route_segments: int = 10
     segment_length: float = 1.0
+    route: Literal["straight", "planned"] = "straight"
+    """``straight``: the line robot->goal (the paper). ``planned``: the rest of an A* path on
+    the embodiment's own map, replanned when the robot strays (the design's hierarchical
+    stack; ``compass.teacher.planner``)."""
     occupancy_resolution: float = DEFAULT_RESOLUTION
     ray_backend: str = "embree"
     ray_threads: int | None = None
@@ -119,6 +129,10 @@ class SceneInstance:
     components: np.ndarray
     valid_cells: np.ndarray
     """(K,) flat indices of cells where a start or goal may be placed."""
+
+    def line_blocked(self, start: np.ndarray, goal: np.ndarray) -> bool:
+        """Whether the straight line start->goal leaves the robot's traversable cells."""
+        return bool(segment_blocked(self.components > 0, self.omap, start[None, :2], goal[None, :2])[0])
 
 
 def prepare_instance(scene: Scene, embodiment: Embodiment, cfg: SimCfg) -> SceneInstance:
@@ -153,10 +167,18 @@ class NavVecEnv:
         self.term_sums = {k: torch.zeros(n) for k in cfg.reward_weights}
         self.parked = torch.zeros(n, dtype=torch.bool)
         """Frozen envs (see ``park``); ``reset`` releases them."""
+        self.route_blocked = torch.zeros(n, dtype=torch.bool)
+        """Whether each episode's straight start->goal line is blocked (the goal needs a detour)."""
+        self.planner: RoutePlanner | None = None
+        """The A* route planner when ``cfg.route == "planned"``."""
         self.timing = {"ray_s": 0.0, "step_s": 0.0, "render_s": 0.0}
         self._cam_rays = cfg.camera.camera_rays()
         self.engine: RayEngine | None = None
         self.build_pool(cfg.seed)
+        if cfg.route == "planned":
+            from compass.teacher.planner import RoutePlanner  # imported here: it reads this env
+
+            self.planner = RoutePlanner(self)
 
     # ------------------------------------------------------------------ scene pool
     def build_pool(self, seed: int) -> None:
@@ -186,6 +208,12 @@ class NavVecEnv:
         for k, inst in enumerate(self.instances):
             occ[k, : inst.omap.shape[0], : inst.omap.shape[1]] = torch.from_numpy(inst.omap.occupied)
         self._occ = occ
+        self._sdf: torch.Tensor | None = None
+        if "proximity" in self.cfg.reward_weights:
+            sdf = torch.zeros(len(self.instances), h, w)
+            for k, inst in enumerate(self.instances):
+                sdf[k, : inst.omap.shape[0], : inst.omap.shape[1]] = torch.from_numpy(inst.omap.sdf)
+            self._sdf = sdf
         self._occ_origin = torch.tensor([i.omap.origin for i in self.instances], dtype=torch.float32)
         self._occ_shape = torch.tensor([i.omap.shape for i in self.instances])
         self._footprint = torch.from_numpy(
@@ -232,6 +260,7 @@ class NavVecEnv:
             self.instance[i] = inst
             self.pose[i] = torch.from_numpy(start).float()
             self.goal[i] = torch.from_numpy(goal).float()
+            self.route_blocked[i] = self.instances[inst].line_blocked(start, goal)
         self.loco.reset(env_ids)
         self.prev_action[env_ids] = 0.0
         self.step_count[env_ids] = 0
@@ -284,11 +313,16 @@ class NavVecEnv:
         self.pose[ids] = torch.as_tensor(pose, dtype=torch.float32).reshape(-1, 3)
         self.goal[ids] = torch.as_tensor(goal, dtype=torch.float32).reshape(-1, 3)
         self.distance[ids] = torch.linalg.norm(self.goal[ids, :2] - self.pose[ids, :2], dim=1)
+        for i in ids.tolist():
+            inst = self.instances[int(self.instance[i])]
+            self.route_blocked[i] = inst.line_blocked(self.pose[i].numpy(), self.goal[i].numpy())
         return self.observe()
 
     # ------------------------------------------------------------------ physics
-    def collides(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
-        """(N,) whether footprints at ``pose`` (N, 3) overlap obstacles of their instance."""
+    def _footprint_cells(
+        self, pose: torch.Tensor, instance: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Grid (instance, row, col) of every footprint sample point (N, P), and inside-grid."""
         pts = self._footprint
         c, s = torch.cos(pose[:, 2:3]), torch.sin(pose[:, 2:3])
         wx = pose[:, 0:1] + c * pts[:, 0] - s * pts[:, 1]
@@ -300,8 +334,23 @@ class NavVecEnv:
         shape = self._occ_shape[instance]
         inside = (row >= 0) & (row < shape[:, 0:1]) & (col >= 0) & (col < shape[:, 1:2])
         inst = instance[:, None].expand_as(row)
-        hit = self._occ[inst, row.clamp(0, self._occ.shape[1] - 1), col.clamp(0, self._occ.shape[2] - 1)]
-        return (hit | ~inside).any(dim=1)
+        h, w = self._occ.shape[1:]
+        return inst, row.clamp(0, h - 1), col.clamp(0, w - 1), inside
+
+    def collides(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
+        """(N,) whether footprints at ``pose`` (N, 3) overlap obstacles of their instance."""
+        inst, row, col, inside = self._footprint_cells(pose, instance)
+        return (self._occ[inst, row, col] | ~inside).any(dim=1)
+
+    def clearance(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
+        """(N,) distance (m) from the footprint at ``pose`` to the nearest obstacle (0 outside the map).
+
+        Needs the SDF grids, which are kept only when the ``proximity`` reward term is on.
+        """
+        if self._sdf is None:
+            raise RuntimeError("clearance needs SimCfg.reward_weights to include 'proximity'")
+        inst, row, col, inside = self._footprint_cells(pose, instance)
+        return torch.where(inside, self._sdf[inst, row, col], 0.0).amin(dim=1).clamp_min(0.0)
 
     def _validate_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
         a = torch.as_tensor(actions, dtype=torch.float32)
@@ -356,7 +405,8 @@ class NavVecEnv:
                 torch.cos(self.goal[:, 2] - self.pose[:, 2]),
             )
             reached &= err.abs() < cfg.heading_tolerance
-        state = StepState(prev_distance, self.distance, reached, collided, fell & ~collided)
+        clearance = self.clearance(self.pose, self.instance) if self._sdf is not None else None
+        state = StepState(prev_distance, self.distance, reached, collided, fell & ~collided, clearance)
         rewards = torch.zeros(self.num_envs)
         terms = {}
         for name, weight in cfg.reward_weights.items():
@@ -382,6 +432,7 @@ class NavVecEnv:
                 "return": self.episode_return[done_ids].clone(),
                 "length": self.step_count[done_ids].clone(),
                 "travel_time": self.step_count[done_ids].float() * cfg.dt,
+                "route_blocked": self.route_blocked[done_ids].clone(),
                 **{f"reward/{k}": v[done_ids].clone() for k, v in self.term_sums.items()},
             }
             infos["final_pose"] = self.pose[done_ids].clone()
@@ -449,7 +500,12 @@ class NavVecEnv:
         """Observations of all envs, or of ``env_ids`` only (see the module docstring)."""
         ids = slice(None) if env_ids is None else env_ids
         pose, goal = self.pose[ids], self.goal[ids]
-        route, mask = self._route(pose, goal)
+        if self.planner is not None:
+            if env_ids is None:
+                self.planner.update()
+            route, mask = self.planner.route(self.cfg.route_segments, self.cfg.segment_length, env_ids)
+        else:
+            route, mask = self._route(pose, goal)
         rel = goal[:, 2] - pose[:, 2]
         if env_ids is None and self.parked.any():
             images = self._render_unparked()

@@ -21,6 +21,12 @@ class StepState:
     goal_reached: torch.Tensor
     collision: torch.Tensor
     fall: torch.Tensor
+    clearance: torch.Tensor | None = None
+    """Metres from the footprint to the nearest obstacle (only when ``proximity`` is weighted)."""
+
+
+PROXIMITY_MARGIN = 0.3
+"""Clearance (m) below which the ``proximity`` term starts to penalise."""
 
 
 def progress_to_goal(s: StepState) -> torch.Tensor:
@@ -43,10 +49,21 @@ def fall(s: StepState) -> torch.Tensor:
     return s.fall.float()
 
 
+def proximity(s: StepState) -> torch.Tensor:
+    """0 with ``PROXIMITY_MARGIN`` of clearance or more, rising linearly to 1 at contact.
+
+    Not one of the paper's terms (off by default): a dense signal before the sparse
+    collision penalty, for shaping experiments (give it a negative weight).
+    """
+    assert s.clearance is not None
+    return (1.0 - s.clearance / PROXIMITY_MARGIN).clamp(0.0, 1.0)
+
+
 REWARD_TERMS: dict[str, Callable[[StepState], torch.Tensor]] = {
     "progress": progress_to_goal,
     "goal_reached": goal_reached,
     "collision": collision,
     "fall": fall,
+    "proximity": proximity,
 }
 """Reward terms by name, weighted by ``SimCfg.reward_weights``."""

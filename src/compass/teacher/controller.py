@@ -15,8 +15,7 @@ import torch
 
 from compass.sim.env import NavVecEnv
 from compass.sim.locomotion import integrate_pose
-from compass.sim.occupancy import traversal_radius
-from compass.teacher.astar import cost_map, plan_path
+from compass.teacher.planner import RoutePlanner, resample, to_robot_frame
 
 
 @dataclass(frozen=True)
@@ -56,60 +55,23 @@ class Teacher:
     def __init__(self, env: NavVecEnv, cfg: TeacherCfg | None = None):
         self.env = env
         self.cfg = cfg or TeacherCfg()
-        emb = env.embodiment
-        self.inflation = traversal_radius(emb, self.cfg.inflation_margin)
-        self._costs = [cost_map(inst.omap, self.inflation) for inst in env.instances]
-        self._pool_id = id(env.instances)
-        n = env.num_envs
-        self.paths: list[np.ndarray | None] = [None] * n
-        self._progress = np.zeros(n, dtype=np.int64)
-        self._goal_seen = np.full((n, 2), np.nan)
-        self.plan_failures = 0
+        self.planner = RoutePlanner(env, self.cfg.inflation_margin, self.cfg.replan_deviation)
+        self.inflation = self.planner.inflation
 
     # ------------------------------------------------------------------ planning
-    def _refresh_maps(self) -> None:
-        if id(self.env.instances) != self._pool_id:
-            self._costs = [cost_map(inst.omap, self.inflation) for inst in self.env.instances]
-            self._pool_id = id(self.env.instances)
-            self.paths = [None] * self.env.num_envs
+    @property
+    def paths(self) -> list[np.ndarray | None]:
+        """Each env's current A* path (world waypoints)."""
+        return self.planner.paths
 
-    def _plan(self, i: int) -> None:
-        env = self.env
-        k = int(env.instance[i])
-        start = env.pose[i, :2].numpy().astype(np.float64)
-        goal = env.goal[i, :2].numpy().astype(np.float64)
-        path = plan_path(env.instances[k].omap, self._costs[k], start, goal)
-        if path is None:
-            self.plan_failures += 1
-            path = np.stack([start, goal])
-        self.paths[i] = path
-        self._progress[i] = 0
-        self._goal_seen[i] = goal
+    @property
+    def plan_failures(self) -> int:
+        """Plans that found no path."""
+        return self.planner.plan_failures
 
     def update_plans(self) -> None:
         """Plan for envs whose goal changed (new episode) or that strayed from the path."""
-        self._refresh_maps()
-        goals = self.env.goal[:, :2].numpy()
-        poses = self.env.pose[:, :2].numpy()
-        fresh = (self.env.step_count == 0).numpy()
-        for i in range(self.env.num_envs):
-            path = self.paths[i]
-            if path is None or fresh[i] or not np.allclose(goals[i], self._goal_seen[i]):
-                self._plan(i)
-                continue
-            j = self._advance(i, poses[i])
-            if np.linalg.norm(path[j] - poses[i]) > self.cfg.replan_deviation:
-                self._plan(i)
-
-    def _advance(self, i: int, xy: np.ndarray) -> int:
-        """Index of the nearest path point at or after the current progress."""
-        path = self.paths[i]
-        assert path is not None
-        j0 = int(self._progress[i])
-        window = path[j0 : j0 + 60]
-        j = j0 + int(np.argmin(np.linalg.norm(window - xy, axis=1)))
-        self._progress[i] = j
-        return j
+        self.planner.update()
 
     # ------------------------------------------------------------------ control
     def act(self) -> torch.Tensor:
@@ -126,7 +88,7 @@ class Teacher:
             path = self.paths[i]
             assert path is not None
             x, y, yaw = pose[i]
-            j = int(self._progress[i])
+            j = int(self.planner.progress[i])
             look = min(cfg.lookahead_min + cfg.lookahead_gain * abs(speed[i]), cfg.lookahead_max)
             d = np.linalg.norm(path[j:] - pose[i, :2], axis=1)
             ahead = np.nonzero(d >= look)[0]
@@ -195,7 +157,7 @@ class Teacher:
             path = self.paths[i]
             if path is None:
                 continue
-            j = int(self._progress[i])
+            j = int(self.planner.progress[i])
             pts = resample(np.concatenate([pose[i : i + 1, :2], path[j + 1 :]]), self.cfg.path_spacing)
             pts = pts[1 : num_points + 1]
             if len(pts) < num_points:
@@ -206,37 +168,4 @@ class Teacher:
 
     def planned_route(self, segments: int = 10, seg_length: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
         """The A* path as a route like the env's: (N, S, 4) robot-frame segments, (N, S) mask."""
-        env = self.env
-        pose = env.pose.numpy().astype(np.float64)
-        route = np.zeros((env.num_envs, segments, 4), dtype=np.float32)
-        mask = np.zeros((env.num_envs, segments), dtype=bool)
-        for i in range(env.num_envs):
-            path = self.paths[i]
-            if path is None:
-                continue
-            j = int(self._progress[i])
-            pts = resample(np.concatenate([pose[i : i + 1, :2], path[j + 1 :]]), seg_length, keep_end=True)
-            local = to_robot_frame(pts, pose[i])
-            k = min(segments, len(local) - 1)
-            route[i, :k, :2], route[i, :k, 2:] = local[:k], local[1 : k + 1]
-            mask[i, :k] = True
-        return torch.from_numpy(route), torch.from_numpy(mask)
-
-
-def resample(points: np.ndarray, spacing: float, keep_end: bool = False) -> np.ndarray:
-    """Points every ``spacing`` metres along a polyline (the first point included)."""
-    if len(points) < 2:
-        return points.copy()
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
-    stations = np.arange(0.0, arc[-1] + 1e-9, spacing)
-    if keep_end and arc[-1] - stations[-1] > 1e-6:
-        stations = np.append(stations, arc[-1])
-    return np.stack([np.interp(stations, arc, points[:, 0]), np.interp(stations, arc, points[:, 1])], 1)
-
-
-def to_robot_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """World points (K, 2) in the frame of ``pose`` = (x, y, yaw)."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    d = points - pose[:2]
-    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], 1)
+        return self.planner.route(segments, seg_length)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -54,6 +54,8 @@ class ResidualPPOCfg:
     curriculum: bool = False
     """Goal-distance curriculum: the maximum goal distance grows from min + 0.5 m to max."""
     curriculum_iterations: int = 100
+    route: Literal["straight", "planned"] = "straight"
+    """The route the base and residual see in training (``SimCfg.route``; planned: A*)."""
     start_heading_spread: float | None = None
     """Easy starts: the robot starts facing the goal +- this (radians); None: uniform yaw."""
     init_std: float = 0.1
@@ -72,11 +74,14 @@ class ResidualPPOCfg:
     max_grad_norm: float = 1.0
     reward_scale: float = 0.1
     """Rewards are multiplied by this for PPO (the env's goal bonus is 200)."""
+    reward_weights: dict[str, float] | None = None
+    """Reward terms and weights (None: the simulator's, ``SimCfg.reward_weights``); e.g.
+    ``--set 'reward_weights={progress: 10, goal_reached: 200, collision: -100, fall: -100, proximity: -1}'``."""
     seed: int = 0
 
     def sim_cfg(self, camera: CameraCfg) -> SimCfg:
         """The simulator config of this run."""
-        return SimCfg(
+        cfg = SimCfg(
             num_envs=self.num_envs,
             embodiment=self.embodiment,
             scene=self.scene,
@@ -87,7 +92,11 @@ class ResidualPPOCfg:
             start_heading_spread=self.start_heading_spread,
             goal_min_distance=self.goal_distance[0],
             goal_max_distance=self.goal_distance[1],
+            route=self.route,
         )
+        if self.reward_weights is not None:
+            cfg = replace(cfg, reward_weights=dict(self.reward_weights))
+        return cfg
 
 
 class ActorCritic(nn.Module):
