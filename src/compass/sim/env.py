@@ -27,6 +27,7 @@ key                shape / dtype       meaning
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -130,9 +131,14 @@ class SceneInstance:
     valid_cells: np.ndarray
     """(K,) flat indices of cells where a start or goal may be placed."""
 
+    @functools.cached_property
+    def traversable(self) -> np.ndarray:
+        """(H, W) bool: cells where the robot's centre may go (``components > 0``)."""
+        return self.components > 0
+
     def line_blocked(self, start: np.ndarray, goal: np.ndarray) -> bool:
         """Whether the straight line start->goal leaves the robot's traversable cells."""
-        return bool(segment_blocked(self.components > 0, self.omap, start[None, :2], goal[None, :2])[0])
+        return bool(segment_blocked(self.traversable, self.omap, start[None, :2], goal[None, :2])[0])
 
 
 def prepare_instance(scene: Scene, embodiment: Embodiment, cfg: SimCfg) -> SceneInstance:
