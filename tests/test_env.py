@@ -136,7 +136,7 @@ def test_goal_never_in_a_sealed_room(tmp_path):
 
 
 def test_route_observation(open_scene):
-    env = make_env(open_scene, render=False)
+    env = make_env(open_scene, render=False, route="straight")
     obs = env.place([0], torch.tensor([[2.0, 2.0, np.pi / 2]]), torch.tensor([[2.0, 5.5, 0.0]]), instance=0)
     route, mask = obs["route"][0], obs["route_mask"][0]
     assert mask.tolist() == [True] * 4 + [False] * 6
@@ -151,7 +151,7 @@ def test_planned_route_goes_around_a_wall_and_blocked_lines_are_flagged(tmp_path
     # a wall between start and goal with gaps only at its ends (y < 2 and y > 10)
     scene = write_scene(tmp_path / "wall.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 8.0, 2.0]}])
     start, goal = torch.tensor([[4.5, 6.0, 0.0]]), torch.tensor([[7.5, 6.0, 0.0]])
-    straight = make_env(scene, render=False)
+    straight = make_env(scene, render=False, route="straight")
     obs = straight.place([0], start, goal, instance=0)
     assert bool(straight.route_blocked[0])
     assert torch.allclose(obs["route"][0, 0], torch.tensor([0.0, 0.0, 1.0, 0.0]), atol=1e-5)

@@ -4,12 +4,19 @@ Topics, as the COMPASS authors' ``compass_inference`` node:
 
 - in  ``image`` (sensor_msgs/Image, rgb8 or bgr8, resized to the model's image size)
 - in  ``odom`` (nav_msgs/Odometry: pose in the odometry frame, body twist)
-- in  ``goal_pose`` (geometry_msgs/PoseStamped, in the odometry frame; resets the memory)
+- in  ``goal_pose`` (geometry_msgs/PoseStamped, in the odometry frame; resets the memory
+  and drops the route)
+- in  ``route`` (nav_msgs/Path from a global planner, in the odometry frame; optional:
+  without one the policy sees the straight line to the goal; publish it after the goal
+  and on every replan)
 - out ``cmd_vel`` (geometry_msgs/Twist: linear.x, linear.y, angular.z)
 
 A timer runs the policy at the model's control rate (10 Hz). Every invalid or stale input
 makes ``Navigator.step`` return a zero command, which is published (the robot stops) and
-logged with its reason. What this node wraps is what ``tests/test_export.py`` covers.
+logged with its reason. A route whose ``header.frame_id`` is not the odometry's is
+rejected with a warning (the robot keeps its previous route); an invalid one (no poses,
+NaN) makes the robot stop until a valid route or a new goal arrives. What this node wraps
+is what ``tests/test_export.py`` and ``tests/test_navigator_route.py`` cover.
 
     ros2 run compass_navigator compass_navigator_node --ros-args \
         -p model:=/path/to/g1.onnx -p embodiment:=g1
@@ -22,7 +29,7 @@ import math
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
@@ -52,6 +59,7 @@ class CompassNavigatorNode(Node):
         self.create_subscription(Image, "image", self._on_image, 1)
         self.create_subscription(Odometry, "odom", self._on_odom, 1)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 1)
+        self.create_subscription(Path, "route", self._on_route, 1)
         self.cmd = self.create_publisher(Twist, "cmd_vel", 1)
         self.create_timer(1.0 / self.nav.info.control_hz, self._on_timer)
 
@@ -70,6 +78,22 @@ class CompassNavigatorNode(Node):
             self.nav.set_goal((p.position.x, p.position.y, _yaw(p.orientation)))
         except ValueError as err:
             self.get_logger().warn(f"rejected goal: {err}")
+
+    def _on_route(self, msg: Path) -> None:
+        frame = self.odom.header.frame_id if self.odom is not None else None
+        if frame is None:
+            self.get_logger().warn("rejected route: no odometry yet (its frame is unknown)")
+            return
+        if msg.header.frame_id != frame:
+            self.get_logger().warn(
+                f"rejected route: frame '{msg.header.frame_id}' is not the odometry frame '{frame}'"
+            )
+            return
+        xy = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
+        try:
+            self.nav.set_route(xy)
+        except ValueError as err:  # the navigator now stops until a valid route or goal
+            self.get_logger().warn(f"rejected route: {err}")
 
     def _on_timer(self) -> None:
         twist = Twist()

@@ -19,7 +19,7 @@ import torch
 from compass import __version__
 from compass.config import ConfigError, override
 from compass.sim.camera import CameraCfg
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import ROUTE_KINDS, NavVecEnv, SimCfg
 from compass.sim.viz import (
     VIDEO_SUFFIXES,
     Policy,
@@ -47,6 +47,17 @@ def _check_suffix(path: Path, allowed: Sequence[str], what: str) -> None:
     """Fail before any work if ``path`` does not end in one of ``allowed``."""
     if path.suffix.lower() not in allowed:
         raise ValueError(f"--out: {what} must end in {' or '.join(allowed)}, got '{path.name}'")
+
+
+def _share(text: str) -> float:
+    """An argparse type: a number in [0, 1]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got '{text}'") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text}")
+    return value
 
 
 def _make_env(args: argparse.Namespace) -> NavVecEnv:
@@ -226,6 +237,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         num_envs=args.num_envs,
         seed=args.seed,
         route=args.route,
+        map_mismatch=args.map_mismatch,
     )
     print(format_table(report))
     if out is not None:
@@ -371,7 +383,10 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--depth-critic", action="store_true", help="critic on the privileged depth image")
     rl.add_argument("--curriculum", action="store_true", help="goal-distance curriculum")
     rl.add_argument(
-        "--route", choices=("straight", "planned"), default="straight", help="route in training (planned: A*)"
+        "--route",
+        choices=ROUTE_KINDS,
+        default="planned",
+        help="route in training: A* on the building's map (default), on the true map, or the paper's straight line",
     )
     rl.add_argument(
         "--set",
@@ -411,9 +426,15 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=1000)
     ev.add_argument(
         "--route",
-        choices=("straight", "planned"),
-        default="straight",
-        help="route the policy sees: the straight line (the paper) or an A* path (hierarchical stack)",
+        choices=ROUTE_KINDS,
+        default="planned",
+        help="route the policy sees: A* on the building's map (default), on the true map (oracle), or the paper's straight line",
+    )
+    ev.add_argument(
+        "--map-mismatch",
+        type=_share,
+        default=None,
+        help="share of movable objects the building's map misses, in [0, 1] (0: true map; default: per family)",
     )
     ev.add_argument("--out", default=None, help="write the JSON result file here")
     ev.set_defaults(handler=cmd_eval)

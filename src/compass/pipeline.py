@@ -79,6 +79,16 @@ def _eval_path(root: Path, model: str, embodiment: str) -> Path:
     return root / "results" / f"{model}_{embodiment}.json"
 
 
+def _straight_path(root: Path, model: str, embodiment: str) -> Path:
+    """Result file of the paper's straight-route task (the comparison with its Table 1)."""
+    return root / "results" / "straight" / f"{model}_{embodiment}.json"
+
+
+def _straight_trials(cfg: PipelineCfg) -> int:
+    e = cfg.eval
+    return e.trials if e.straight_trials is None else e.straight_trials
+
+
 def _eval_scenes(cfg: PipelineCfg) -> list[str]:
     return [*cfg.eval.scenes, *cfg.eval.held_out_scenes]
 
@@ -92,9 +102,19 @@ def cell_done(cfg: PipelineCfg, out: Path, scenes: list[str] | None = None) -> b
 
 
 def evaluate_cell(
-    cfg: PipelineCfg, policy_dir: Path, embodiment: str, out: Path, scenes: list[str] | None = None
+    cfg: PipelineCfg,
+    policy_dir: Path,
+    embodiment: str,
+    out: Path,
+    scenes: list[str] | None = None,
+    route: str | None = None,
+    trials: int | None = None,
 ) -> None:
-    """Evaluate one (model, robot) row on the scenes its result file does not have yet."""
+    """Evaluate one (model, robot) row on the scenes its result file does not have yet.
+
+    ``route`` (default: the preset's task, ``EvalCfg.route``) and ``trials`` (default:
+    ``EvalCfg.trials_for`` each scene) set the task and budget.
+    """
     scenes = scenes or _eval_scenes(cfg)
     old = json.loads(out.read_text()) if out.is_file() else {"results": []}
     have = {r["scene"] for r in old["results"]}
@@ -110,12 +130,13 @@ def evaluate_cell(
             name,
             embodiment,
             [scene],
-            e.trials_for(scene),
+            trials or e.trials_for(scene),
             num_envs=e.num_envs,
             seed=e.seed,
             camera=camera,
             pool_size=e.pool_size,
             episode_length=e.episode_length,
+            route=route or e.route,
         )
         for scene in todo
     ]
@@ -150,12 +171,22 @@ def _rows(cfg: PipelineCfg, root: Path, model: str) -> list[tuple[str, Path]]:
 
 
 def _evaluate_all(cfg: PipelineCfg, root: Path, model: str) -> None:
+    """The default task on every family, then the paper's straight-route task on the main ones."""
+    scenes = list(cfg.eval.scenes)
     for emb, policy_dir in _rows(cfg, root, model):
         evaluate_cell(cfg, policy_dir, emb, _eval_path(root, model, emb))
+        if _straight_trials(cfg) > 0:
+            out = _straight_path(root, model, emb)
+            evaluate_cell(cfg, policy_dir, emb, out, scenes, route="straight", trials=_straight_trials(cfg))
 
 
 def _all_done(cfg: PipelineCfg, root: Path, model: str) -> bool:
-    return all(cell_done(cfg, _eval_path(root, model, emb)) for emb, _ in _rows(cfg, root, model))
+    scenes = list(cfg.eval.scenes)
+    return all(
+        cell_done(cfg, _eval_path(root, model, emb))
+        and (_straight_trials(cfg) == 0 or cell_done(cfg, _straight_path(root, model, emb), scenes))
+        for emb, _ in _rows(cfg, root, model)
+    )
 
 
 def _run_eval_base(cfg: PipelineCfg, root: Path) -> None:
@@ -268,7 +299,7 @@ def _ablation_jobs(cfg: PipelineCfg, root: Path) -> list[tuple[str, Path, str, P
         ("rl", a / f"rl_{v}", cfg.ablation_robot, a / "results" / f"rl-{v}_{cfg.ablation_robot}.json")
         for v in cfg.rl_ablations
     ]
-    for v in DISTILL_ABLATIONS:
+    for v in cfg.distill_ablations:
         jobs += [
             ("distill", a / f"gen_{v}", emb, a / "results" / f"gen-{v}_{emb}.json")
             for emb in cfg.rl_embodiments
@@ -286,7 +317,13 @@ def _run_ablations(cfg: PipelineCfg, root: Path) -> None:
     for v in cfg.rl_ablations:
         rl = replace(cfg.rl, embodiment=cfg.ablation_robot, **RL_ABLATIONS[v])
         train_residual(root / "il", a / f"rl_{v}", rl)
-    for v, change in DISTILL_ABLATIONS.items():
+    unknown = sorted(set(cfg.distill_ablations) - set(DISTILL_ABLATIONS))
+    if unknown:
+        raise ConfigError(
+            f"distill_ablations: unknown '{unknown[0]}' (known: {', '.join(DISTILL_ABLATIONS)})"
+        )
+    for v in cfg.distill_ablations:
+        change = DISTILL_ABLATIONS[v]
         if latest_checkpoint(a / f"gen_{v}") is None:
             train_distill(root / "data", a / f"gen_{v}", replace(cfg.distill, embedding="physical", **change))
     for _, run, emb, out in _ablation_jobs(cfg, root):
@@ -426,7 +463,11 @@ def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -
     summary = write_summary(cfg, root)
     print(summary.read_text())
     table = write_benchmark(
-        root / "results", root / "benchmark", _eval_scenes(cfg), list(cfg.eval.embodiments)
+        root / "results",
+        root / "benchmark",
+        _eval_scenes(cfg),
+        list(cfg.eval.embodiments),
+        list(cfg.eval.scenes),
     )
     print(
         f"Benchmark (paper's Table 1 layout): {table}; plots: {table.parent / 'sr.png'}, {table.parent / 'wtt.png'}"
@@ -454,9 +495,14 @@ def run_benchmark(cfg: PipelineCfg, root: str | Path, out: str | Path) -> Path:
         if stage.name in BENCHMARK_STAGES and not stage.done(cfg, root):
             print(f"benchmark: {stage.name}")
             stage.run(cfg, root)
-    table = write_benchmark(root / "results", out, _eval_scenes(cfg), list(cfg.eval.embodiments))
+    table = write_benchmark(
+        root / "results", out, _eval_scenes(cfg), list(cfg.eval.embodiments), list(cfg.eval.scenes)
+    )
     for csv_file in (root / "results").glob("*.csv"):
         shutil.copy2(csv_file, out / csv_file.name)
+    for csv_file in (root / "results" / "straight").glob("*.csv"):
+        (out / "straight").mkdir(parents=True, exist_ok=True)
+        shutil.copy2(csv_file, out / "straight" / csv_file.name)
     videos = out / "videos"
     videos.mkdir(parents=True, exist_ok=True)
     for model, emb in cfg.videos:
@@ -479,9 +525,29 @@ def write_summary(cfg: PipelineCfg, root: Path) -> Path:
         + f" | mean SR ({len(scenes)} families) |",
         "|---|---|" + "---|" * (len(scenes) + len(held) + 1),
     ]
+    lines[0] += " — default task: routes planned on the building's map"
+    lines += _summary_rows(cfg, root, _eval_path, scenes, held)
+    if _straight_trials(cfg) > 0:
+        lines += [
+            "",
+            f"## The paper's straight-route task: SR % / WTT, {_straight_trials(cfg)} trials per cell",
+            "",
+            "| embodiment | model | " + " | ".join(scenes) + f" | mean SR ({len(scenes)} families) |",
+            "|---|---|" + "---|" * (len(scenes) + 1),
+        ]
+        lines += _summary_rows(cfg, root, _straight_path, scenes, [])
+    out = root / "summary.md"
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+def _summary_rows(
+    cfg: PipelineCfg, root: Path, where: Callable[[Path, str, str], Path], scenes: list[str], held: list[str]
+) -> list[str]:
+    lines = []
     for emb in cfg.eval.embodiments:
         for model in ("base", "specialist", "generalist-physical", "generalist-onehot"):
-            path = _eval_path(root, model, emb)
+            path = where(root, model, emb)
             if not path.is_file():
                 continue
             cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
@@ -496,6 +562,4 @@ def write_summary(cfg: PipelineCfg, root: Path) -> Path:
             main = [cells[s]["sr"] for s in scenes if s in cells]
             mean_sr = f"{100 * sum(main) / len(main):.1f}" if main else "–"
             lines.append(f"| {emb} | {model} | " + " | ".join(row) + f" | {mean_sr} |")
-    out = root / "summary.md"
-    out.write_text("\n".join(lines) + "\n")
-    return out
+    return lines

@@ -35,6 +35,11 @@ class EvalCfg:
     """Scene instances per evaluation (each env draws its tasks from one of them)."""
     episode_length: int | None = None
     """Time-out in control steps (None: the simulator's 256 steps = 25.6 s)."""
+    route: str = "planned"
+    """The default task's route (``SimCfg.route``): A* on the building's map."""
+    straight_trials: int | None = None
+    """Trials per cell of the paper's straight-route task, run for every model on ``scenes``
+    as the comparison with the paper's Table 1 (None: ``trials``; 0: skip it)."""
 
     def trials_for(self, scene: str) -> int:
         """Trials per cell of ``scene``: ``held_out_trials`` for a held-out family if set."""
@@ -69,6 +74,8 @@ class PipelineCfg:
     ablation_robot: str = "h1"
     rl_ablations: tuple[str, ...] = ("curriculum", "depth_critic", "warehouse_only")
     """Which Table 2 switches the ablations stage trains (see ``pipeline.RL_ABLATIONS``)."""
+    distill_ablations: tuple[str, ...] = ("mse", "good")
+    """Which Table 3 switches it distils (see ``pipeline.DISTILL_ABLATIONS``)."""
 
 
 PRESETS: dict[str, PipelineCfg] = {
@@ -83,6 +90,7 @@ PRESETS: dict[str, PipelineCfg] = {
         video_steps=12,
         record_specialists=SpecialistRecordCfg(episodes=4, num_envs=4, pool_size=2),
         distill=DistillCfg(steps=50, batch_size=64),
+        distill_ablations=("mse",),  # its 40-step base never reaches a goal: no data for "good"
     ),
     "standard": PipelineCfg(
         name="standard",
@@ -91,7 +99,7 @@ PRESETS: dict[str, PipelineCfg] = {
         rl=ResidualPPOCfg(num_envs=64, pool_size=16, steps_per_env=32, iterations=150, checkpoint_every=10),
         record_specialists=SpecialistRecordCfg(episodes=256, num_envs=32, pool_size=16),
         distill=DistillCfg(steps=4000),
-        eval=EvalCfg(trials=128, num_envs=32, held_out_trials=64),
+        eval=EvalCfg(trials=128, num_envs=32, held_out_trials=64, straight_trials=64),
     ),
     "paper": PipelineCfg(
         name="paper",

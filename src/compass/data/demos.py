@@ -21,7 +21,8 @@ dataset             shape / dtype       meaning
 ``episode``         (T,) int32          episode index
 ``first``           (T,) bool           first step of an episode
 ``done``            (T,) bool           last step of an episode
-``route_kind``      (T,) uint8          0 = straight line, 1 = teacher's planned route
+``route_kind``      (T,) uint8          0 = straight line, 1 = the simulator's route (A* on the
+                                        building's map, ``SimCfg.route``)
 ``success``         (T,) bool           the episode ended at the goal (same on all its steps)
 ==================  ==================  ================================================
 
@@ -87,8 +88,9 @@ class RecordCfg:
     """Probability that an episode gets action noise injected."""
     noise_std: float = 0.3
     """Std of the injected noise as a fraction of each velocity limit (OU process)."""
-    planned_route_prob: float = 0.5
-    """Probability that an episode's route is the teacher's planned route, not the straight line."""
+    planned_route_prob: float = 0.75
+    """Probability that an episode's route is the simulator's (A* on the building's map, the
+    default task), not the straight line (the paper's task)."""
     keep_failures: bool = False
     """Keep episodes that did not reach the goal (collisions under noise, time-outs)."""
     seed: int = 0
@@ -118,7 +120,8 @@ def record_demos(
     Resumable: an existing file with the same config is continued (a partly written
     episode from a killed run is dropped). Each episode gets action noise with
     probability ``noise_prob`` (the executed command is noisy, the label is clean) and the
-    planned route instead of the straight one with probability ``planned_route_prob``.
+    simulator's route (planned on the building's map; the teacher drives on its own costmap)
+    instead of the straight one with probability ``planned_route_prob``.
     """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -174,11 +177,11 @@ def _run(
         clean = teacher.act()
         path = teacher.path_ahead()
         route, mask = obs["route"], obs["route_mask"]
-        if planned.any():
-            p_route, p_mask = teacher.planned_route()
+        if not planned.all():
+            s_route, s_mask = env.straight_route(env.pose, env.goal)
             sel = torch.from_numpy(planned)
-            route = torch.where(sel[:, None, None], p_route, route)
-            mask = torch.where(sel[:, None], p_mask, mask)
+            route = torch.where(sel[:, None, None], route, s_route)
+            mask = torch.where(sel[:, None], mask, s_mask)
         white = torch.from_numpy(rng.standard_normal((n, 3)).astype(np.float32))
         noise = 0.85 * noise + 0.5 * cfg.noise_std * white * limits
         executed = clean + noise * torch.from_numpy(noisy).float()[:, None]

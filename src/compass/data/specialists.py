@@ -91,6 +91,7 @@ def record_specialist(
             camera=spec.camera,
             seed=cfg.seed + 1000 * writer.episodes,
             final_observation=False,
+            route=spec.cfg.route,
         )
         env = ResidualNavEnv(sim, spec.base, residual=spec.cfg.residual)
         n = env.num_envs

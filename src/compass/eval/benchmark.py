@@ -59,15 +59,28 @@ def table_markdown(cells: list[dict[str, Any]], scenes: list[str], embodiments: 
     return "\n".join(lines)
 
 
-def route_split_markdown(cells: list[dict[str, Any]], scenes: list[str], embodiments: list[str]) -> str:
-    """SR over ``scenes`` pooled by whether the task's straight line was clear or blocked.
+SPLITS = {
+    "route": ("a blocked straight line", "line clear", "line blocked"),
+    "map": ("a map route the world blocks", "map route clear", "map route blocked"),
+}
+"""Clear/blocked splits: ``route`` by the straight start->goal line, ``map`` by whether the
+route planned on the building's map runs into something the map misses."""
+
+
+def route_split_markdown(
+    cells: list[dict[str, Any]], scenes: list[str], embodiments: list[str], split: str = "route"
+) -> str:
+    """SR over ``scenes`` pooled by whether the task's straight line (or map route) was clear or blocked.
 
     A blocked line means the goal needs a detour the straight route does not show; this is
-    where policies given the paper's simplified route fail. Cells from reports written
-    before the split was recorded are left out.
+    where policies given the paper's simplified route fail. A blocked map route means an
+    obstacle the building's map misses stands on the planned route: the camera must find
+    the way round. Cells without the split are left out.
     """
+    what, clear_label, blocked_label = SPLITS[split]
+    rate, sr_clear, sr_blocked = f"{split}_blocked_rate", f"sr_{split}_clear", f"sr_{split}_blocked"
     lines = [
-        "| robot | model | tasks with a blocked line | SR, line clear | SR, line blocked |",
+        f"| robot | model | tasks with {what} | SR, {clear_label} | SR, {blocked_label} |",
         "|---|---|---|---|---|",
     ]
     for emb in embodiments:
@@ -76,17 +89,17 @@ def route_split_markdown(cells: list[dict[str, Any]], scenes: list[str], embodim
                 c
                 for c in cells
                 if c["model"] == model and c["embodiment"] == emb and c["scene"] in scenes
-                and c.get("route_blocked_rate") is not None
+                and c.get(rate) is not None
             ]  # fmt: skip
             if not row:
                 continue
             n = sum(c["trials"] for c in row)
-            n_blocked = sum(c["trials"] * c["route_blocked_rate"] for c in row)
+            n_blocked = sum(c["trials"] * c[rate] for c in row)
             won = {True: 0.0, False: 0.0}
             for c in row:
-                nb = c["trials"] * c["route_blocked_rate"]
-                won[True] += nb * (c["sr_route_blocked"] or 0.0)
-                won[False] += (c["trials"] - nb) * (c["sr_route_clear"] or 0.0)
+                nb = c["trials"] * c[rate]
+                won[True] += nb * (c[sr_blocked] or 0.0)
+                won[False] += (c["trials"] - nb) * (c[sr_clear] or 0.0)
             clear = "–" if n - n_blocked < 0.5 else f"{100 * won[False] / (n - n_blocked):.1f}"
             blocked = "–" if n_blocked < 0.5 else f"{100 * won[True] / n_blocked:.1f}"
             label = MODEL_LABELS.get(model, model)
@@ -132,19 +145,45 @@ def bar_plots(
 
 
 def write_benchmark(
-    results_dir: str | Path, out_dir: str | Path, scenes: list[str], embodiments: list[str]
+    results_dir: str | Path,
+    out_dir: str | Path,
+    scenes: list[str],
+    embodiments: list[str],
+    straight_scenes: list[str] | None = None,
 ) -> Path:
-    """Write table.md, results.json and the bar plots; returns the table path."""
+    """Write table.md, results.json and the bar plots; returns the table path.
+
+    The table has the default task (routes planned on the building's map) and, when
+    ``results_dir/straight`` holds reports, the paper's straight-route task on
+    ``straight_scenes`` (default: ``scenes``) for the comparison with its Table 1; each with
+    its clear/blocked split. Plots of the straight task go to ``out_dir/straight``.
+    """
     results_dir, out_dir = Path(results_dir), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cells = collect(results_dir)
-    (out_dir / "results.json").write_text(json.dumps(cells, indent=1))
+    straight = collect(results_dir / "straight") if (results_dir / "straight").is_dir() else []
+    (out_dir / "results.json").write_text(
+        json.dumps([*cells, *({**c, "task": "straight"} for c in straight)], indent=1)
+    )
     table = out_dir / "table.md"
-    text = table_markdown(cells, scenes, embodiments) + "\n"
-    split = route_split_markdown(cells, scenes, embodiments)
-    if split:
-        text += "\nSR by whether the straight line to the goal is clear (pooled over the scenes above):\n\n"
-        text += split + "\n"
-    table.write_text(text)
+    text = "## Default task: routes planned on the building's map (SR %, WTT)\n\n"
+    text += table_markdown(cells, scenes, embodiments) + "\n"
+    for split, title in (
+        ("map", "whether the map route runs into something the map misses"),
+        ("route", "whether the straight line to the goal is clear"),
+    ):
+        body = route_split_markdown(cells, scenes, embodiments, split)
+        if body:
+            text += f"\nSR by {title} (pooled over the scenes above):\n\n{body}\n"
     bar_plots(cells, scenes, embodiments, out_dir)
+    if straight:
+        sscenes = straight_scenes or scenes
+        text += "\n## The paper's task: the straight line to the goal as the route (SR %, WTT)\n\n"
+        text += table_markdown(straight, sscenes, embodiments) + "\n"
+        body = route_split_markdown(straight, sscenes, embodiments, "route")
+        if body:
+            text += f"\nSR by whether the straight line to the goal is clear (pooled):\n\n{body}\n"
+        (out_dir / "straight").mkdir(exist_ok=True)
+        bar_plots(straight, sscenes, embodiments, out_dir / "straight")
+    table.write_text(text)
     return table

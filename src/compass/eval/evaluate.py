@@ -83,6 +83,15 @@ class SceneResult:
     """SR on the trials whose straight line is clear (None: no such trial)."""
     sr_route_blocked: float | None = None
     """SR on the trials whose straight line is blocked (None: no such trial)."""
+    map_blocked_rate: float | None = None
+    """Share of trials whose first route, planned on the building's map, runs into something
+    the map misses (None: the route was not planned on that map)."""
+    sr_map_clear: float | None = None
+    """SR on the trials whose map route is clear."""
+    sr_map_blocked: float | None = None
+    """SR on the trials whose map route runs into an unmapped obstacle."""
+    route: str = "planned"
+    """The route the policy saw (``SimCfg.route``)."""
 
 
 def weighted_travel_time(
@@ -106,7 +115,8 @@ def evaluate_scene(
     pool_size: int = 8,
     show_progress: bool = True,
     episode_length: int | None = None,
-    route: str = "straight",
+    route: str = "planned",
+    map_mismatch: float | None = None,
 ) -> tuple[SceneResult, list[dict[str, Any]]]:
     """Run ``trials`` episodes on a batch of ``num_envs`` envs.
 
@@ -116,7 +126,9 @@ def evaluate_scene(
     rendered, and skipped by a policy whose ``act`` takes ``ids``), so the end of the
     batch costs only the envs still running.
     ``episode_length`` (control steps) overrides the simulator's time-out (256 steps, 25.6 s);
-    ``route`` is the simulator's route (``straight``, the paper's, or ``planned``: A*).
+    ``route`` is the simulator's route (``SimCfg.route``: ``planned`` on the building's map,
+    the default task; ``oracle``; or the paper's ``straight`` line) and ``map_mismatch`` the
+    share of movable objects that map misses (None: the family's default).
     """
     n = min(num_envs, trials)
     cfg = SimCfg(
@@ -128,6 +140,7 @@ def evaluate_scene(
         seed=seed,
         final_observation=False,
         route=route,  # type: ignore[arg-type]
+        map_mismatch=map_mismatch,
     )
     if episode_length is not None:
         cfg = replace(cfg, episode_length=episode_length)
@@ -167,6 +180,7 @@ def evaluate_scene(
                         "travel_time": float(ep["travel_time"][j]),
                         "return": float(ep["return"][j]),
                         "route_blocked": bool(ep["route_blocked"][j]),
+                        "map_blocked": bool(ep["map_blocked"][j]) if route == "planned" else None,
                     }
                 )
                 bar.update(1)
@@ -192,19 +206,31 @@ def evaluate_scene(
         fall_rate=sum(r["fall"] for r in records) / k,
         timeout_rate=sum(r["timeout"] for r in records) / k,
         **_route_split(records),
+        route=route,
     )
     return result, records
 
 
 def _route_split(records: list[dict[str, Any]]) -> dict[str, float | None]:
-    """Share of blocked straight lines and the SR on clear / blocked ones."""
-    blocked = [r["success"] for r in records if r["route_blocked"]]
-    clear = [r["success"] for r in records if not r["route_blocked"]]
-    return {
-        "route_blocked_rate": len(blocked) / len(records),
-        "sr_route_clear": float(np.mean(clear)) if clear else None,
-        "sr_route_blocked": float(np.mean(blocked)) if blocked else None,
-    }
+    """Shares of blocked straight lines / map routes, and the SR on clear and blocked ones.
+
+    The map split (``map_blocked_rate``, ``sr_map_clear``, ``sr_map_blocked``) is None unless
+    the route was planned on the building's map.
+    """
+    out: dict[str, float | None] = {}
+    for key, prefix in (("route_blocked", "route"), ("map_blocked", "map")):
+        flags = [r.get(key) for r in records]
+        if not records or any(f is None for f in flags):
+            out.update(
+                {f"{prefix}_blocked_rate": None, f"sr_{prefix}_clear": None, f"sr_{prefix}_blocked": None}
+            )
+            continue
+        blocked = [r["success"] for r, f in zip(records, flags, strict=True) if f]
+        clear = [r["success"] for r, f in zip(records, flags, strict=True) if not f]
+        out[f"{prefix}_blocked_rate"] = len(blocked) / len(records)
+        out[f"sr_{prefix}_clear"] = float(np.mean(clear)) if clear else None
+        out[f"sr_{prefix}_blocked"] = float(np.mean(blocked)) if blocked else None
+    return out
 
 
 def evaluate(
@@ -271,16 +297,19 @@ def format_table(report: Mapping[str, Any]) -> str:
     """A small Markdown table of one evaluation report."""
     lines = [
         f"policy {report['policy']} on {report['embodiment']}",
-        "| scene | trials | SR | WTT (640) | mean t_s | coll | fall | timeout | line blocked | SR clear / blocked |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| scene | route | trials | SR | WTT (640) | mean t_s | coll | fall | timeout | line blocked | SR clear / blocked "
+        "| map route blocked | SR clear / blocked |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in report["results"]:
         wtt = "–" if r["wtt"] is None else f"{r['wtt']:.0f}"
         mt = "–" if r["mean_success_time"] is None else f"{r['mean_success_time']:.1f}"
         rates = " | ".join(f"{100 * r[k]:.0f}%" for k in ("collision_rate", "fall_rate", "timeout_rate"))
         split = " / ".join(_pct(r.get(k)) for k in ("sr_route_clear", "sr_route_blocked"))
+        msplit = " / ".join(_pct(r.get(k)) for k in ("sr_map_clear", "sr_map_blocked"))
         lines.append(
-            f"| {r['scene']} | {r['trials']} | {100 * r['sr']:.1f}% | {wtt} | {mt} | {rates} "
-            f"| {_pct(r.get('route_blocked_rate'), 0)} | {split} |"
+            f"| {r['scene']} | {r.get('route', 'straight')} | {r['trials']} | {100 * r['sr']:.1f}% | {wtt} | {mt} "
+            f"| {rates} | {_pct(r.get('route_blocked_rate'), 0)} | {split} "
+            f"| {_pct(r.get('map_blocked_rate'), 0)} | {msplit} |"
         )
     return "\n".join(lines)

@@ -1,8 +1,10 @@
 """Closing the loop through the deployment runtime: the simulator driven only by ``Navigator``.
 
 ``NavigatorPolicy`` gives each simulated robot its own ``Navigator`` and talks to it the
-way a robot would: a goal when a new one is assigned, then camera image, odometry velocity,
-odometry pose and a timestamp every 0.1 s. It never touches PyTorch models.
+way a robot would: a goal when a new one is assigned, the global planner's path whenever
+the simulator plans one (``SimCfg.route`` ``planned`` / ``oracle``; the scene frame is the
+odometry frame), then camera image, odometry velocity, odometry pose and a timestamp
+every 0.1 s. It never touches PyTorch models.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ class NavigatorPolicy:
         self.time = np.zeros(env.num_envs)
         self.dt = 1.0 / self.navigators[0].info.control_hz
         self.last: list[Command | None] = [None] * env.num_envs
+        self.sent_paths: list[np.ndarray | None] = [None] * env.num_envs
+        """The planner path last given to each ``Navigator`` (by identity: a new one is a replan)."""
 
     def reset(self, mask: torch.Tensor) -> None:
         """New episodes: send their goals."""
@@ -40,6 +44,16 @@ class NavigatorPolicy:
         goal = self.env.goal[i].clone()
         self.navigators[i].set_goal(goal.numpy())
         self.goals[i] = goal
+        self.sent_paths[i] = None  # set_goal clears the route: send it again
+
+    def _send_route(self, i: int) -> None:
+        planner = self.env.planner
+        if planner is None:
+            return
+        path = planner.paths[i]  # current: observe() updated the planner before this act()
+        if path is not None and path is not self.sent_paths[i]:
+            self.navigators[i].set_route(path)
+            self.sent_paths[i] = path
 
     def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """Commands for every env, each from its own ``Navigator.step``."""
@@ -50,6 +64,7 @@ class NavigatorPolicy:
         for i in range(self.env.num_envs):
             if changed[i]:
                 self._send_goal(i)
+            self._send_route(i)
             self.time[i] += self.dt
             cmd = self.navigators[i].step(rgb[i], speed[i], pose[i], float(self.time[i]))
             self.last[i] = cmd

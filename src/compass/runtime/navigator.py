@@ -14,6 +14,9 @@ from typing import Any
 import numpy as np
 
 from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.sim.route import advance, path_segments, straight_route
+
+__all__ = ["FORMAT", "MAX_POSITION_M", "Command", "ModelInfo", "Navigator", "Status", "straight_route"]
 
 FORMAT = "compass-nav/onnx-1"
 MAX_POSITION_M = 1.0e4
@@ -100,23 +103,6 @@ class ModelInfo:
             raise ValueError(f"{where}: not a compass-nav export ({err})") from err
 
 
-def straight_route(
-    pose: np.ndarray, goal: np.ndarray, segments: int, segment_length: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Straight route to ``goal`` in the robot frame: (S, 4) segments and (S,) mask (as the simulator)."""
-    dx, dy = float(goal[0] - pose[0]), float(goal[1] - pose[1])
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    local = np.array([c * dx + s * dy, -s * dx + c * dy], dtype=np.float32)
-    length = float(np.linalg.norm(local))
-    direction = local / max(length, 1e-6)
-    k = np.arange(segments, dtype=np.float32)
-    a = np.minimum(k * segment_length, length)
-    b = np.minimum((k + 1) * segment_length, length)
-    mask = k * segment_length < length
-    route = np.concatenate([direction[None] * a[:, None], direction[None] * b[:, None]], axis=1)
-    return (route * mask[:, None]).astype(np.float32), mask
-
-
 def _vector(value: Any, name: str, bound: float) -> tuple[np.ndarray | None, str]:
     """(3,) finite float vector with |x| <= bound, or (None, reason)."""
     if isinstance(value, str | bytes) or value is None:
@@ -134,6 +120,26 @@ def _vector(value: Any, name: str, bound: float) -> tuple[np.ndarray | None, str
     return arr, ""
 
 
+def _route(value: Any, bound: float) -> tuple[np.ndarray | None, str]:
+    """(K, 2) finite float64 path (x, y of (K, 2) or (K, 3) poses, K >= 1), or (None, reason)."""
+    if isinstance(value, str | bytes) or value is None:
+        return None, f"route: expected a sequence of (x, y) poses, got {type(value).__name__}"
+    try:
+        arr = np.array(value, dtype=np.float64)  # a copy: the caller may reuse its buffer
+    except (TypeError, ValueError, OverflowError):
+        return None, f"route: expected a sequence of (x, y) poses, got {type(value).__name__}"
+    if arr.size == 0:
+        return None, "route: no poses (need at least one)"
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
+        return None, f"route: expected (K, 2) or (K, 3) poses, got shape {arr.shape}"
+    if not np.isfinite(arr).all():
+        return None, "route: contains NaN or Inf"
+    xy = np.ascontiguousarray(arr[:, :2])
+    if np.abs(xy).max() > bound:
+        return None, f"route: a pose is out of range (|x| <= {bound:g})"
+    return xy, ""
+
+
 class Navigator:
     """Closed-loop navigation with an exported policy (``compass export``) on ONNX Runtime.
 
@@ -145,6 +151,10 @@ class Navigator:
     memory no longer matches the scene): it returns a stop and resets the recurrent state.
     ``clock`` (e.g. ``time.monotonic``, same clock as the stamps) with ``max_age_s`` also
     rejects inputs older than that. ``goal_tolerance`` (m), if set, stops the robot inside it.
+
+    The route the model sees is the straight line to the goal, or, after ``set_route``, a
+    global planner's path cut into robot-frame segments exactly as the simulator does
+    (``compass.sim.route``).
     """
 
     def __init__(
@@ -193,6 +203,12 @@ class Navigator:
         self.goal_tolerance = goal_tolerance
         self.input_names = {i.name for i in self.session.get_inputs()}
         self.goal: np.ndarray | None = None
+        self.path: np.ndarray | None = None
+        """(K, 2) route in the odometry frame (``set_route``), or None: the straight line."""
+        self.progress = 0
+        """Index of the path point the robot last was nearest to (never moves backwards)."""
+        self.route_error: str | None = None
+        """Why the last ``set_route`` was rejected; ``step`` stops until a valid route or goal."""
         self.reset()
 
     def reset(self) -> None:
@@ -209,15 +225,56 @@ class Navigator:
         """
         goal, reason = _vector(pose, "goal", MAX_POSITION_M)
         self.reset()
+        self.clear_route()  # a new goal needs a new plan
         if goal is None:
             self.goal = None
             raise ValueError(reason)
         self.goal = goal
 
     def clear_goal(self) -> None:
-        """Drop the goal: ``step`` returns stop commands until a new one is set."""
+        """Drop the goal (and the route): ``step`` returns stop commands until a new one is set."""
         self.goal = None
+        self.clear_route()
         self.reset()
+
+    def set_route(self, poses: Any) -> None:
+        """Follow a global planner's route: (x, y) or (x, y, yaw) poses, start to goal.
+
+        The poses are in the robot pose's (odometry) frame, like a ``nav_msgs/Path``; yaw is
+        ignored. Call it after ``set_goal`` (which clears the route) and again on every
+        replan; it keeps the recurrent state. Each ``step`` then feeds the model the rest of
+        the path after the point nearest the robot, in robot-frame segments, as the simulator
+        does. The goal heading still comes from the goal, even if the route ends elsewhere.
+
+        An invalid route (not (K, 2) / (K, 3) numbers, no poses, NaN/Inf, out of range)
+        clears the route, makes ``step`` return stop commands until a valid route or a new
+        goal is set, and raises ``ValueError``.
+        """
+        path, reason = _route(poses, MAX_POSITION_M)
+        self.path, self.progress = path, 0
+        if path is None:
+            self.route_error = reason
+            raise ValueError(reason)
+        self.route_error = None
+
+    def clear_route(self) -> None:
+        """Back to the straight line to the goal (also forgets a rejected route)."""
+        self.path, self.progress, self.route_error = None, 0, None
+
+    def route_inputs(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The model's ``route`` (S, 4) float32 and ``route_mask`` (S,) bool at ``pose`` (x, y, yaw).
+
+        With a route, first moves its progress to the path point nearest ``pose`` (as the
+        simulator's planner does every step); ``step`` calls this once per accepted step.
+        """
+        pose = np.asarray(pose, dtype=np.float64)
+        segments, length = self.info.route_segments, self.info.segment_length_m
+        if self.path is None:
+            if self.goal is None:
+                raise ValueError("no goal: call set_goal first")
+            return straight_route(pose, self.goal, segments, length)
+        self.progress = advance(self.path, self.progress, pose)
+        return path_segments(self.path, self.progress, pose, segments, length)
 
     def _stop(self, status: Status, reason: str) -> Command:
         self.prev_action[:] = 0.0  # what the robot is told to do is what the model sees next
@@ -264,6 +321,8 @@ class Navigator:
     def _step(self, rgb: Any, speed: Any, robot_pose: Any, stamp: Any) -> Command:
         if self.goal is None:
             return self._stop(Status.NO_GOAL, "no goal: call set_goal first")
+        if self.route_error is not None:
+            return self._stop(Status.INVALID_INPUT, f"{self.route_error}; set a valid route or a new goal")
         t, why = self._stamp(stamp)
         if t is None:
             status = Status.STALE if why.startswith("stale") else Status.INVALID_INPUT
@@ -283,7 +342,7 @@ class Navigator:
             self.last_stamp = t
             return self._stop(Status.STALE, f"stale: {gap:.3f} s since the previous step; state reset")
         distance = float(np.hypot(*(self.goal[:2] - pose[:2])))
-        route, mask = straight_route(pose, self.goal, self.info.route_segments, self.info.segment_length_m)
+        route, mask = self.route_inputs(pose)
         rel = float(self.goal[2] - pose[2])
         feeds = {
             "rgb": image,

@@ -13,8 +13,9 @@ key                shape / dtype       meaning
 ``rgb``            (N, H, W, 3) uint8  camera image
 ``speed``          (N, 3) float32      measured body velocity (vx, vy, wz)
 ``route``          (N, 10, 4) float32  route to the goal in 1 m segments, robot frame,
-                                       (start xy, end xy), zero-padded: the straight
-                                       line, or the A* path (``SimCfg.route``)
+                                       (start xy, end xy), zero-padded: an A* path on
+                                       the building's map (default), on the true map,
+                                       or the straight line (``SimCfg.route``)
 ``route_mask``     (N, 10) bool        which route segments are real
 ``goal_heading``   (N, 2) float32      (cos, sin) of goal yaw minus robot yaw
 ``prev_action``    (N, 3) float32      last (clipped) command
@@ -31,7 +32,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 import numpy as np
 import torch
@@ -40,6 +41,7 @@ from compass.config import ConfigError
 from compass.sim.camera import Appearance, CameraCfg, Shader, world_rays
 from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.sim.locomotion import LocomotionModel, integrate_pose
+from compass.sim.mapping import check_mismatch, default_mismatch, planner_scene
 from compass.sim.occupancy import (
     DEFAULT_RESOLUTION,
     OccupancyMap,
@@ -47,13 +49,15 @@ from compass.sim.occupancy import (
     occupancy_for,
     segment_blocked,
     traversable,
+    traversal_radius,
 )
+from compass.sim.planner import RoutePlanner
 from compass.sim.raycast import RayEngine, build_world, make_ray_engine
 from compass.sim.rewards import REWARD_TERMS, StepState
 from compass.sim.scenes import Scene, make_scene
 
-if TYPE_CHECKING:
-    from compass.teacher.planner import RoutePlanner
+ROUTE_KINDS = ("planned", "oracle", "straight")
+"""``SimCfg.route`` values: A* on the building's map (default), on the true map, the straight line."""
 
 POLICY_KEYS = ("rgb", "speed", "route", "route_mask", "goal_heading", "prev_action")
 """Observations a real robot has; policies may read only these."""
@@ -96,10 +100,15 @@ class SimCfg:
     reward_weights: dict[str, float] = field(default_factory=_default_rewards)
     route_segments: int = 10
     segment_length: float = 1.0
-    route: Literal["straight", "planned"] = "straight"
-    """``straight``: the line robot->goal (the paper). ``planned``: the rest of an A* path on
-    the embodiment's own map, replanned when the robot strays (the design's hierarchical
-    stack; ``compass.teacher.planner``)."""
+    route: Literal["planned", "oracle", "straight"] = "planned"
+    """``planned`` (default): the rest of an A* path on the building's map (which misses or
+    misplaces some movable objects, ``map_mismatch``), on the embodiment's own inflated grid,
+    replanned on that map when the robot strays (the design's hierarchical stack;
+    ``compass.sim.planner``). ``oracle``: the same on the true map. ``straight``: the line
+    robot->goal (the paper's simplified route)."""
+    map_mismatch: float | None = None
+    """Share of movable objects the building's map misses or misplaces, in [0, 1]; 0 = the
+    true map, None = the family's default (``compass.sim.mapping.MAP_MISMATCH``)."""
     occupancy_resolution: float = DEFAULT_RESOLUTION
     ray_backend: str = "embree"
     ray_threads: int | None = None
@@ -114,6 +123,8 @@ class SimCfg:
             raise ValueError("num_envs, pool_size and episode_length must be >= 1")
         if not 0 < self.goal_min_distance <= self.goal_max_distance:
             raise ValueError("need 0 < goal_min_distance <= goal_max_distance")
+        if self.map_mismatch is not None:
+            check_mismatch(self.map_mismatch)
         if self.start_heading_spread is not None and not 0 <= self.start_heading_spread <= np.pi:
             raise ValueError("start_heading_spread must be in [0, pi] radians")
         unknown = sorted(set(self.reward_weights) - set(REWARD_TERMS))
@@ -130,6 +141,11 @@ class SceneInstance:
     components: np.ndarray
     valid_cells: np.ndarray
     """(K,) flat indices of cells where a start or goal may be placed."""
+    map: OccupancyMap
+    """The building's map for this robot (what planners see): ``omap`` minus or with
+    misplaced movable objects (``compass.sim.mapping``); ``omap`` itself when they agree."""
+    unmapped: np.ndarray
+    """(U,) ids of the movable objects that ``map`` misses or misplaces."""
 
     @functools.cached_property
     def traversable(self) -> np.ndarray:
@@ -140,14 +156,30 @@ class SceneInstance:
         """Whether the straight line start->goal leaves the robot's traversable cells."""
         return bool(segment_blocked(self.traversable, self.omap, start[None, :2], goal[None, :2])[0])
 
+    def path_blocked(self, path: np.ndarray) -> bool:
+        """Whether a polyline (K, 2) leaves the robot's traversable cells of the true world."""
+        if len(path) < 2:
+            return False
+        return bool(segment_blocked(self.traversable, self.omap, path[:-1], path[1:]).any())
 
-def prepare_instance(scene: Scene, embodiment: Embodiment, cfg: SimCfg) -> SceneInstance:
-    """Occupancy, connectivity and valid start/goal cells of ``scene`` for ``embodiment``."""
+
+def prepare_instance(
+    scene: Scene, embodiment: Embodiment, cfg: SimCfg, rng: np.random.Generator | None = None
+) -> SceneInstance:
+    """Occupancy, connectivity, valid start/goal cells and the planner map of ``scene``.
+
+    ``rng`` draws the map's mismatch (which movable objects it misses); None: the true map.
+    """
     omap = occupancy_for(scene, embodiment, cfg.occupancy_resolution)
     components = connected_components(traversable(omap, embodiment))
     need = max(cfg.clearance, embodiment.footprint.circumscribed_radius + 0.05)
     valid = (omap.sdf >= need) & (components > 0)
-    return SceneInstance(scene, omap, components, np.flatnonzero(valid))
+    mismatch = default_mismatch(scene) if cfg.map_mismatch is None else cfg.map_mismatch
+    mapped, unmapped = planner_scene(
+        scene, mismatch if rng is not None else 0.0, rng or np.random.default_rng()
+    )
+    pmap = occupancy_for(mapped, embodiment, cfg.occupancy_resolution) if unmapped.size else omap
+    return SceneInstance(scene, omap, components, np.flatnonzero(valid), pmap, unmapped)
 
 
 class NavVecEnv:
@@ -175,16 +207,17 @@ class NavVecEnv:
         """Frozen envs (see ``park``); ``reset`` releases them."""
         self.route_blocked = torch.zeros(n, dtype=torch.bool)
         """Whether each episode's straight start->goal line is blocked (the goal needs a detour)."""
+        self.map_blocked = torch.zeros(n, dtype=torch.bool)
+        """With ``route="planned"``: whether the episode's first route, planned on the building's
+        map, runs into something the map misses (the camera must find the way round)."""
         self.planner: RoutePlanner | None = None
-        """The A* route planner when ``cfg.route == "planned"``."""
+        """The A* route planner when ``cfg.route`` is ``planned`` or ``oracle``."""
+        if cfg.route != "straight":
+            self.planner = RoutePlanner(n, traversal_radius(self.embodiment))
         self.timing = {"ray_s": 0.0, "step_s": 0.0, "render_s": 0.0}
         self._cam_rays = cfg.camera.camera_rays()
         self.engine: RayEngine | None = None
         self.build_pool(cfg.seed)
-        if cfg.route == "planned":
-            from compass.teacher.planner import RoutePlanner  # imported here: it reads this env
-
-            self.planner = RoutePlanner(self)
 
     # ------------------------------------------------------------------ scene pool
     def build_pool(self, seed: int) -> None:
@@ -192,7 +225,8 @@ class NavVecEnv:
         self._pool_seed = seed
         rng = np.random.default_rng([seed, 7919])
         scenes = [make_scene(self.cfg.scene, rng) for _ in range(self.cfg.pool_size)]
-        self.instances = [prepare_instance(s, self.embodiment, self.cfg) for s in scenes]
+        map_rng = np.random.default_rng([seed, 104729])
+        self.instances = [prepare_instance(s, self.embodiment, self.cfg, map_rng) for s in scenes]
         for i, inst in enumerate(self.instances):
             if inst.valid_cells.size == 0:
                 raise ConfigError(
@@ -225,6 +259,9 @@ class NavVecEnv:
         self._footprint = torch.from_numpy(
             self.embodiment.footprint.sample_points(self.cfg.occupancy_resolution)
         )
+        if self.planner is not None:
+            oracle = self.cfg.route == "oracle"
+            self.planner.set_maps([inst.omap if oracle else inst.map for inst in self.instances])
 
     # ------------------------------------------------------------------ task sampling
     def _sample_task(self, inst_id: int) -> tuple[np.ndarray, np.ndarray]:
@@ -267,6 +304,7 @@ class NavVecEnv:
             self.pose[i] = torch.from_numpy(start).float()
             self.goal[i] = torch.from_numpy(goal).float()
             self.route_blocked[i] = self.instances[inst].line_blocked(start, goal)
+        self.map_blocked[env_ids] = False
         self.loco.reset(env_ids)
         self.prev_action[env_ids] = 0.0
         self.step_count[env_ids] = 0
@@ -343,10 +381,25 @@ class NavVecEnv:
         h, w = self._occ.shape[1:]
         return inst, row.clamp(0, h - 1), col.clamp(0, w - 1), inside
 
-    def collides(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
-        """(N,) whether footprints at ``pose`` (N, 3) overlap obstacles of their instance."""
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        """(H, W) of the stacked occupancy grids (the largest instance's grid)."""
+        h, w = self._occ.shape[1:]
+        return int(h), int(w)
+
+    def collides(
+        self, pose: torch.Tensor, instance: torch.Tensor, grids: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """(N,) whether footprints at ``pose`` (N, 3) overlap obstacles of their instance.
+
+        ``grids`` (N, H, W) checks against one occupancy grid per row instead of the true
+        world (e.g. a teacher's believed map), in the frame of each row's instance.
+        """
         inst, row, col, inside = self._footprint_cells(pose, instance)
-        return (self._occ[inst, row, col] | ~inside).any(dim=1)
+        if grids is None:
+            return (self._occ[inst, row, col] | ~inside).any(dim=1)
+        rows = torch.arange(pose.shape[0])[:, None].expand_as(row)
+        return (grids[rows, row, col] | ~inside).any(dim=1)
 
     def clearance(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
         """(N,) distance (m) from the footprint at ``pose`` to the nearest obstacle (0 outside the map).
@@ -439,6 +492,7 @@ class NavVecEnv:
                 "length": self.step_count[done_ids].clone(),
                 "travel_time": self.step_count[done_ids].float() * cfg.dt,
                 "route_blocked": self.route_blocked[done_ids].clone(),
+                "map_blocked": self.map_blocked[done_ids].clone(),
                 **{f"reward/{k}": v[done_ids].clone() for k, v in self.term_sums.items()},
             }
             infos["final_pose"] = self.pose[done_ids].clone()
@@ -450,7 +504,7 @@ class NavVecEnv:
         return obs, rewards, terminated, truncated, infos
 
     # ------------------------------------------------------------------ observations
-    def _route(self, pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def straight_route(self, pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Straight-line route in the robot frame: (K, S, 4) segments and (K, S) mask."""
         delta = goal[:, :2] - pose[:, :2]
         c, s = torch.cos(pose[:, 2]), torch.sin(pose[:, 2])
@@ -508,10 +562,14 @@ class NavVecEnv:
         pose, goal = self.pose[ids], self.goal[ids]
         if self.planner is not None:
             if env_ids is None:
-                self.planner.update()
-            route, mask = self.planner.route(self.cfg.route_segments, self.cfg.segment_length, env_ids)
+                self._update_plans()
+            ids_np = None if env_ids is None else env_ids.numpy()
+            r, m = self.planner.route(
+                self.pose.numpy().astype(np.float64), self.cfg.route_segments, self.cfg.segment_length, ids_np
+            )
+            route, mask = torch.from_numpy(r), torch.from_numpy(m)
         else:
-            route, mask = self._route(pose, goal)
+            route, mask = self.straight_route(pose, goal)
         rel = goal[:, 2] - pose[:, 2]
         if env_ids is None and self.parked.any():
             images = self._render_unparked()
@@ -527,6 +585,20 @@ class NavVecEnv:
             "goal": goal.clone(),
             **images,
         }
+
+    def _update_plans(self) -> None:
+        """Replan where needed; flag fresh episodes whose route the world blocks."""
+        assert self.planner is not None
+        pose = self.pose.numpy().astype(np.float64)
+        fresh = (self.step_count == 0).numpy()
+        replanned = self.planner.update(
+            pose, self.goal.numpy().astype(np.float64), self.instance.numpy(), fresh
+        )
+        for i in replanned:
+            if fresh[i] and self.cfg.route == "planned":
+                path = self.planner.paths[i]
+                assert path is not None
+                self.map_blocked[i] = self.instances[int(self.instance[i])].path_blocked(path)
 
     def _render_unparked(self) -> dict[str, torch.Tensor]:
         """Images of every env, rendering only the unparked ones (parked ones are zeros)."""

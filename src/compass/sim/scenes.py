@@ -10,8 +10,9 @@ from a YAML/JSON box list (``load_scene_file``) and a ROS map (``compass.sim.ros
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +41,17 @@ class Scene:
     """(B, 3) RGB in [0, 1]."""
     bounds: tuple[float, float, float, float]
     """(xmin, ymin, xmax, ymax) of the walkable area."""
+    movable: np.ndarray | None = None
+    """(B,) int32 object id of each box, -1 for static structure (walls, racks, fixed furniture).
+    Boxes of one movable object (a pallet and its load, a chair's seat and back) share an id;
+    a building's map may miss or misplace them (``compass.sim.mapping``). None: all static."""
+
+    @property
+    def object_ids(self) -> np.ndarray:
+        """(B,) int32 movable-object id per box, -1 = static (see ``movable``)."""
+        if self.movable is None:
+            return np.full(self.num_boxes, -1, dtype=np.int32)
+        return self.movable
 
     @property
     def num_boxes(self) -> int:
@@ -60,6 +72,20 @@ class SceneBuilder:
         self.bounds = bounds
         self.rng = rng
         self._boxes: list[tuple[float, ...]] = []
+        self._objects: list[int] = []
+        self._object = -1
+        self._n_objects = 0
+
+    @contextlib.contextmanager
+    def movable(self) -> Iterator[None]:
+        """Boxes added inside this block form one movable object (absent from or misplaced on maps)."""
+        outer = self._object
+        if outer < 0:
+            self._object, self._n_objects = self._n_objects, self._n_objects + 1
+        try:
+            yield
+        finally:
+            self._object = outer
 
     def box(
         self,
@@ -78,6 +104,7 @@ class SceneBuilder:
             base = CLASS_COLORS[int(cls)]
             color = tuple(np.clip(base * self.rng.uniform(0.8, 1.2, 3), 0, 1))
         self._boxes.append((x, y, z0 + 0.5 * sz, sx, sy, sz, yaw, float(cls), *color))
+        self._objects.append(self._object)
 
     def free_area(self, x0: float, y0: float, x1: float, y1: float) -> bool:
         """Whether no box (other than floor) overlaps the xy rectangle (coarse check)."""
@@ -108,6 +135,7 @@ class SceneBuilder:
             classes=arr[:, 7].astype(np.uint8),
             colors=arr[:, 8:11].copy(),
             bounds=self.bounds,
+            movable=np.array(self._objects, dtype=np.int32),
         )
 
 
@@ -147,17 +175,23 @@ def add_rack_row(
 
 
 def add_pallet_stack(b: SceneBuilder, x: float, y: float) -> None:
-    """A pallet with a stack of boxes on it, slightly rotated."""
+    """A pallet with a stack of boxes on it, slightly rotated (movable)."""
     yaw = float(b.rng.uniform(-0.3, 0.3))
-    b.box(x, y, 0, 1.2, 1.0, 0.15, C.BOX, yaw=yaw)
-    b.box(x, y, 0.15, 1.0, 0.8, float(b.rng.uniform(0.3, 1.3)), C.BOX, yaw=yaw)
+    with b.movable():
+        b.box(x, y, 0, 1.2, 1.0, 0.15, C.BOX, yaw=yaw)
+        b.box(x, y, 0.15, 1.0, 0.8, float(b.rng.uniform(0.3, 1.3)), C.BOX, yaw=yaw)
 
 
 def add_clutter(b: SceneBuilder, x: float, y: float) -> None:
-    """One random low obstacle, cart or person at (x, y)."""
+    """One random low obstacle, cart or person at (x, y) (movable)."""
     rng = b.rng
     kind = rng.integers(4)
     yaw = float(rng.uniform(-np.pi, np.pi))
+    with b.movable():
+        _clutter(b, x, y, int(kind), yaw)
+
+
+def _clutter(b: SceneBuilder, x: float, y: float, kind: int, yaw: float) -> None:
     if kind == 0:
         b.box(x, y, 0, 0.35, 0.35, 0.6, C.LOW_OBSTACLE)  # cone / bin
     elif kind == 1:
@@ -189,8 +223,11 @@ def add_wall_with_doors(
     n_doors: int,
     door: float = 1.1,
     height: float = 2.7,
-) -> None:
-    """An axis-aligned interior wall from ``start`` to ``end`` with ``n_doors`` gaps."""
+) -> list[tuple[float, float, bool]]:
+    """An axis-aligned interior wall from ``start`` to ``end`` with ``n_doors`` gaps.
+
+    Returns each doorway's centre (x, y) and whether the wall runs along x.
+    """
     (x0, y0), (x1, y1) = start, end
     horizontal = abs(y1 - y0) < 1e-6
     length = abs(x1 - x0) if horizontal else abs(y1 - y0)
@@ -203,6 +240,7 @@ def add_wall_with_doors(
         pos = max(pos, c + door / 2)
     pieces.append((pos, length))
     lo = min(x0, x1) if horizontal else min(y0, y1)
+    doors = [((lo + c, y0) if horizontal else (x0, lo + c)) for c in cuts]
     for a, z in pieces:
         if z - a < 0.05:
             continue
@@ -211,6 +249,29 @@ def add_wall_with_doors(
             b.box(mid, y0, 0, z - a, t, height, C.WALL)
         else:
             b.box(x0, mid, 0, t, z - a, height, C.WALL)
+    return [(float(x), float(y), horizontal) for x, y in doors]
+
+
+def add_door_clutter(b: SceneBuilder, doors: list[tuple[float, float, bool]], prob: float) -> None:
+    """With ``prob`` per doorway, a movable object (chair, bin, person, cart) just beside it.
+
+    It stands 0.5-1.0 m from the wall on a random side, off the door's centre line: the
+    door stays passable, but the straight approach a map-based route takes may not be.
+    """
+    rng = b.rng
+    for x, y, horizontal in doors:
+        if rng.random() >= prob:
+            continue
+        normal = float(rng.uniform(0.5, 1.0)) * (1.0 if rng.random() < 0.5 else -1.0)
+        lateral = float(rng.uniform(-0.5, 0.5))
+        px, py = (x + lateral, y + normal) if horizontal else (x + normal, y + lateral)
+        if not b.free_area(px - 0.3, py - 0.3, px + 0.3, py + 0.3):
+            continue
+        if rng.random() < 0.4:
+            add_chair(b, px, py)
+        else:
+            with b.movable():
+                _clutter(b, px, py, int(rng.integers(3)), float(rng.uniform(-np.pi, np.pi)))
 
 
 def add_desk(b: SceneBuilder, x: float, y: float) -> None:
@@ -241,10 +302,11 @@ def add_desk(b: SceneBuilder, x: float, y: float) -> None:
 
 
 def add_chair(b: SceneBuilder, x: float, y: float) -> None:
-    """An office chair: seat block on a base, and a backrest."""
+    """An office chair: seat block on a base, and a backrest (movable)."""
     yaw = float(b.rng.uniform(-np.pi, np.pi))
-    b.box(x, y, 0, 0.5, 0.5, 0.48, C.FURNITURE, yaw=yaw)
-    b.box(x + 0.22 * np.cos(yaw), y + 0.22 * np.sin(yaw), 0.48, 0.08, 0.45, 0.5, C.FURNITURE, yaw=yaw)
+    with b.movable():
+        b.box(x, y, 0, 0.5, 0.5, 0.48, C.FURNITURE, yaw=yaw)
+        b.box(x + 0.22 * np.cos(yaw), y + 0.22 * np.sin(yaw), 0.48, 0.08, 0.45, 0.5, C.FURNITURE, yaw=yaw)
 
 
 def add_cabinet(b: SceneBuilder, x: float, y: float) -> None:
@@ -272,11 +334,12 @@ def add_bench(b: SceneBuilder, x: float, y: float) -> None:
 
 
 def add_bed(b: SceneBuilder, x: float, y: float) -> None:
-    """A hospital bed, rotated along x or y."""
-    if b.rng.random() < 0.5:
-        b.box(x, y, 0, 2.0, 0.95, 0.65, C.FURNITURE)
-    else:
-        b.box(x, y, 0, 0.95, 2.0, 0.65, C.FURNITURE)
+    """A hospital bed, rotated along x or y (movable)."""
+    with b.movable():
+        if b.rng.random() < 0.5:
+            b.box(x, y, 0, 2.0, 0.95, 0.65, C.FURNITURE)
+        else:
+            b.box(x, y, 0, 0.95, 2.0, 0.65, C.FURNITURE)
 
 
 # ----------------------------------------------------------------------------------------
@@ -299,11 +362,41 @@ def _multi_rack_area(b: SceneBuilder, area: tuple[float, float, float, float]) -
     depth = 2.2
     x = x0 + float(rng.uniform(1.8, 2.4))
     segments_y = _split_with_cross_aisles(rng, y0 + 1.5, y1 - 1.5)
+    rows = []
     while x + depth / 2 < x1 - 1.5:
         for sa, sb in segments_y:
             add_rack_row(b, x, sa, sb, depth, open_below_prob=0.2)
+        rows.append(x)
         x += depth + float(rng.uniform(2.0, 2.8))
     scatter(b, int(rng.integers(12, 20)), area, add_clutter, margin=0.7)
+    aisles = [(a + depth / 2, c - depth / 2) for a, c in zip(rows[:-1], rows[1:], strict=False)]
+    stock = int((x1 - x0) * (y1 - y0) * rng.uniform(0.03, 0.042))  # 27-38 in a 24 x 38 m hall
+    add_aisle_stock(b, stock, aisles, (y0 + 1.5, y1 - 1.5))
+
+
+def add_aisle_stock(
+    b: SceneBuilder, n: int, aisles: list[tuple[float, float]], span: tuple[float, float]
+) -> None:
+    """Up to ``n`` movable objects left in aisles (x ranges) between rack rows: pallets, carts, people.
+
+    They stand off the aisle's centre line, so most leave a gap on one side; they are what
+    a warehouse's map is most often wrong about.
+    """
+    if not aisles:
+        return
+    rng = b.rng
+    for _ in range(n * 6):
+        if n <= 0:
+            break
+        xa, xb = aisles[int(rng.integers(len(aisles)))]
+        x = 0.5 * (xa + xb) + float(rng.uniform(-0.3, 0.3)) * (xb - xa)
+        y = float(rng.uniform(*span))
+        if b.free_area(x - 0.6, y - 0.7, x + 0.6, y + 0.7):
+            kind = int(rng.integers(4))
+            yaw = float(rng.uniform(-0.3, 0.3)) + (0.5 * np.pi if rng.random() < 0.5 else 0.0)
+            with b.movable():
+                _clutter(b, x, y, kind, yaw)
+            n -= 1
 
 
 def _split_with_cross_aisles(rng: np.random.Generator, y0: float, y1: float) -> list[tuple[float, float]]:
@@ -325,13 +418,14 @@ def _office_area(b: SceneBuilder, area: tuple[float, float, float, float]) -> No
     x0, y0, x1, y1 = area
     # split into rooms with one vertical and one or two horizontal walls, each with doors
     xs = float(rng.uniform(x0 + 0.4 * (x1 - x0), x0 + 0.6 * (x1 - x0)))
-    add_wall_with_doors(b, (xs, y0), (xs, y1), n_doors=int(rng.integers(1, 3)))
+    doors = add_wall_with_doors(b, (xs, y0), (xs, y1), n_doors=int(rng.integers(1, 3)))
     for xa, xb in ((x0, xs), (xs, x1)):
         ys = float(rng.uniform(y0 + 0.35 * (y1 - y0), y0 + 0.65 * (y1 - y0)))
-        add_wall_with_doors(b, (xa, ys), (xb, ys), n_doors=1)
+        doors += add_wall_with_doors(b, (xa, ys), (xb, ys), n_doors=1)
     scatter(b, int(rng.integers(4, 8)), area, add_desk, margin=0.9)
     scatter(b, int(rng.integers(2, 5)), area, add_cabinet, margin=0.6)
-    scatter(b, int(rng.integers(1, 4)), area, add_chair, margin=0.5)
+    scatter(b, int(rng.integers(2, 5)), area, add_chair, margin=0.5)
+    add_door_clutter(b, doors, prob=0.8)
 
 
 def office(rng: np.random.Generator) -> Scene:
@@ -433,13 +527,16 @@ def make_scene(family: str, rng: np.random.Generator) -> Scene:
 
 _CLASS_NAMES = {c.name.lower(): c for c in SemanticClass}
 
+MOVABLE_CLASSES = (C.LOW_OBSTACLE, C.PERSON_CART)
+"""Classes whose boxes in a scene file are movable objects (maps may miss them)."""
+
 
 def scene_from_dict(data: object, where: str) -> Scene:
     """Build a scene from ``{name, bounds: [xmin, ymin, xmax, ymax], boxes: [...]}``.
 
     Each box: ``{center: [x, y, z], size: [sx, sy, sz], class: rack, yaw: 0.0,
     color: [r, g, b]}``; ``yaw`` and ``color`` are optional. Walls around the bounds and the
-    floor are added.
+    floor are added. Boxes of a ``MOVABLE_CLASSES`` class are each a movable object.
     """
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping with 'bounds' and 'boxes'")
@@ -469,7 +566,9 @@ def scene_from_dict(data: object, where: str) -> Scene:
             raise ConfigError(f"{w}.class: unknown class '{cls_name}' (known: {', '.join(_CLASS_NAMES)})")
         yaw = _floats([box.get("yaw", 0.0)], 1, f"{w}.yaw")[0]
         color = tuple(_floats(box["color"], 3, f"{w}.color")) if "color" in box else None
-        b.box(c[0], c[1], c[2] - s[2] / 2, s[0], s[1], s[2], _CLASS_NAMES[cls_name], yaw, color)  # type: ignore[arg-type]
+        cls = _CLASS_NAMES[cls_name]
+        with b.movable() if cls in MOVABLE_CLASSES else contextlib.nullcontext():
+            b.box(c[0], c[1], c[2] - s[2] / 2, s[0], s[1], s[2], cls, yaw, color)  # type: ignore[arg-type]
     return b.build(str(data.get("name", Path(where).stem)))
 
 

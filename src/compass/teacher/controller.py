@@ -1,9 +1,14 @@
-"""The privileged teacher: A* on the embodiment's inflated grid + a regulated pure pursuit.
+"""The teacher: A* on the building's map, a costmap from its camera, a regulated pure pursuit.
 
-``Teacher`` reads the simulator's privileged state (pose, goal, scene maps), plans when an
-episode starts or the robot strays from its path, and returns (vx, vy, wz) commands for
-all envs. Speed is regulated by path curvature, obstacle proximity and distance to the
-goal (a gentle constant-deceleration stop), and clipped to the embodiment's limits.
+``Teacher`` drives the task a real robot has: it plans on the building's map (which misses
+or misplaces movable objects, ``SceneInstance.map``) with the embodiment's inflated grid,
+and sees the true world only inside its camera's horizontal field of view and depth range
+(``compass.teacher.costmap``). When the camera shows an obstacle on its path it replans on
+what it now believes; it also replans when an episode starts or the robot strays from its
+path. It reads its own pose and goal (odometry), and returns (vx, vy, wz) commands for all
+envs. Speed is regulated by path curvature, obstacle proximity and distance to the goal
+(a gentle constant-deceleration stop), and clipped to the embodiment's limits; a safety
+filter rejects commands its believed map says would collide.
 """
 
 from __future__ import annotations
@@ -15,7 +20,10 @@ import torch
 
 from compass.sim.env import NavVecEnv
 from compass.sim.locomotion import integrate_pose
-from compass.teacher.planner import RoutePlanner, resample, to_robot_frame
+from compass.sim.occupancy import OccupancyMap, traversal_radius
+from compass.sim.planner import RoutePlanner
+from compass.sim.route import advance, resample, to_robot_frame
+from compass.teacher.costmap import Costmap
 
 
 @dataclass(frozen=True)
@@ -47,6 +55,12 @@ class TeacherCfg:
     """Replan when the robot is further than this from its path, m."""
     path_spacing: float = 0.5
     """Spacing of the ``path_ahead`` points, m."""
+    sensor_range: float = 20.0
+    """How far the camera sees obstacles, m (the camera's depth range)."""
+    sensor_rays: int = 192
+    """Rays of the costmap scan across the camera's horizontal field of view."""
+    oracle_map: bool = False
+    """Plan on the true map and ignore the camera (the privileged teacher of the paper's task)."""
 
 
 class Teacher:
@@ -55,8 +69,15 @@ class Teacher:
     def __init__(self, env: NavVecEnv, cfg: TeacherCfg | None = None):
         self.env = env
         self.cfg = cfg or TeacherCfg()
-        self.planner = RoutePlanner(env, self.cfg.inflation_margin, self.cfg.replan_deviation)
-        self.inflation = self.planner.inflation
+        self.inflation = traversal_radius(env.embodiment, self.cfg.inflation_margin)
+        self.planner = RoutePlanner(env.num_envs, self.inflation, self.cfg.replan_deviation)
+        self.costmap = Costmap(
+            env.num_envs, env.grid_shape, env.cfg.camera.hfov_deg, self.cfg.sensor_range, self.cfg.sensor_rays
+        )
+        self._pool_id = -1
+        self._goal_seen = np.full((env.num_envs, 2), np.nan)
+        self.replans = np.zeros(env.num_envs, dtype=np.int64)
+        """Plans made because the camera showed an obstacle on the path, per env (cumulative)."""
 
     # ------------------------------------------------------------------ planning
     @property
@@ -69,9 +90,78 @@ class Teacher:
         """Plans that found no path."""
         return self.planner.plan_failures
 
+    def _map(self, i: int) -> OccupancyMap:
+        """The map env ``i`` plans on before its camera corrects it."""
+        inst = self.env.instances[int(self.env.instance[i])]
+        return inst.omap if self.cfg.oracle_map else inst.map
+
+    def _start_episode(self, i: int, pose: np.ndarray, goal: np.ndarray) -> None:
+        """Forget what the camera saw; take the env's own plan if it is the same plan."""
+        env = self.env
+        omap = self._map(i)
+        self.costmap.reset(i, omap)
+        shared = (
+            env.planner is not None
+            and env.cfg.route == ("oracle" if self.cfg.oracle_map else "planned")
+            and abs(env.planner.inflation - self.inflation) < 1e-9
+            and env.planner.paths[i] is not None
+            and int(env.planner.progress[i]) == 0
+            and env.step_count[i] == 0
+        )
+        if shared:
+            assert env.planner is not None
+            path = env.planner.paths[i]
+            assert path is not None
+            self.planner.set_path(i, path, goal)
+        else:
+            self.planner.plan(i, pose, goal, 0, omap)
+        self._goal_seen[i] = goal[:2]
+
     def update_plans(self) -> None:
-        """Plan for envs whose goal changed (new episode) or that strayed from the path."""
-        self.planner.update()
+        """Plan for new episodes, look with the camera, replan where the path is blocked or left."""
+        env = self.env
+        pose = env.pose.numpy().astype(np.float64)
+        goal = env.goal.numpy().astype(np.float64)
+        fresh = (env.step_count == 0).numpy()
+        cam_x, cam_y = self._camera_xy(pose)
+        for i in range(env.num_envs):
+            if env.parked[i]:
+                continue
+            replan = False
+            if self.paths[i] is None or fresh[i] or not np.allclose(goal[i, :2], self._goal_seen[i]):
+                self._start_episode(i, pose[i], goal[i])
+            else:
+                path = self.paths[i]
+                assert path is not None
+                j = advance(path, int(self.planner.progress[i]), pose[i])
+                self.planner.progress[i] = j
+                replan = bool(np.linalg.norm(path[j] - pose[i, :2]) > self.cfg.replan_deviation)
+            if not self.cfg.oracle_map:
+                truth = env.instances[int(env.instance[i])].omap
+                seen = self.costmap.observe(i, truth, np.array([cam_x[i], cam_y[i]]), float(pose[i, 2]))
+                if len(seen) and self._on_path(i, seen):
+                    replan = True
+                    self.replans[i] += 1
+            if replan:
+                omap = self.costmap.current(i, self._map(i)) if not self.cfg.oracle_map else self._map(i)
+                self.planner.plan(i, pose[i], goal[i], 0, omap)
+
+    def _camera_xy(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        fwd = self.env.embodiment.camera.forward
+        return pose[:, 0] + fwd * np.cos(pose[:, 2]), pose[:, 1] + fwd * np.sin(pose[:, 2])
+
+    def _on_path(self, i: int, cells: np.ndarray) -> bool:
+        """Whether obstacle cells (K, 2) lie within the inflated clearance of env i's remaining path."""
+        path = self.paths[i]
+        assert path is not None
+        rest = path[int(self.planner.progress[i]) :: 2]
+        near = self.inflation + 0.5 * self.env.cfg.occupancy_resolution
+        lo, hi = rest.min(0) - near, rest.max(0) + near
+        cells = cells[((cells >= lo) & (cells <= hi)).all(1)]
+        if not len(cells):
+            return False
+        d = np.linalg.norm(cells[:, None, :] - rest[None, :, :], axis=2)
+        return bool(d.min() < near)
 
     # ------------------------------------------------------------------ control
     def act(self) -> torch.Tensor:
@@ -105,7 +195,7 @@ class Teacher:
                 continue
             kappa = 2.0 * ty / max(tx * tx + ty * ty, 1e-6)
             v = v_cap / (1.0 + cfg.curvature_gain * abs(kappa))
-            clearance = float(env.instances[int(env.instance[i])].omap.distance(pose[i : i + 1, :2])[0])
+            clearance = float(self._believed(i).distance(pose[i : i + 1, :2])[0])
             margin = clearance - self.inflation
             v *= float(np.clip(0.4 + 0.6 * margin / cfg.slow_distance, 0.4, 1.0))
             v = min(v, float(np.sqrt(2.0 * cfg.decel * max(dist_goal - cfg.stop_radius, 0.0))))
@@ -115,8 +205,15 @@ class Teacher:
                 out[i, 2] = float(np.clip(1.5 * alpha, -w_cap, w_cap))
         return self.safety_filter(torch.from_numpy(out))
 
+    def _believed(self, i: int) -> OccupancyMap:
+        """Env i's believed map as of its last plan (the true map for an oracle teacher)."""
+        if self.cfg.oracle_map:
+            return self._map(i)
+        omap = self.costmap.maps[i]
+        return omap if omap is not None else self._map(i)
+
     def safety_filter(self, command: torch.Tensor) -> torch.Tensor:
-        """Replace commands whose simulated next ``safety_horizon`` steps collide.
+        """Replace commands whose simulated next ``safety_horizon`` steps collide on the believed map.
 
         Tries, in order: the command, half its speed, turning in place either way, backing
         up slowly, stopping.
@@ -141,7 +238,7 @@ class Teacher:
             for _ in range(self.cfg.safety_horizon):
                 vel = vel + torch.maximum(torch.minimum(cand - vel, max_step), -max_step)
                 pose = integrate_pose(pose, vel, env.cfg.dt)
-                hit |= env.collides(pose, env.instance)
+                hit |= env.collides(pose, env.instance, None if self.cfg.oracle_map else self.costmap.grids)
             take = open_ & ~hit
             chosen[take] = cand[take]
             open_ &= hit
@@ -167,5 +264,6 @@ class Teacher:
         return torch.from_numpy(out)
 
     def planned_route(self, segments: int = 10, seg_length: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
-        """The A* path as a route like the env's: (N, S, 4) robot-frame segments, (N, S) mask."""
-        return self.planner.route(segments, seg_length)
+        """The teacher's own path as a route like the env's: (N, S, 4) robot-frame segments, (N, S) mask."""
+        route, mask = self.planner.route(self.env.pose.numpy().astype(np.float64), segments, seg_length)
+        return torch.from_numpy(route), torch.from_numpy(mask)

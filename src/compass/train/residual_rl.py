@@ -54,8 +54,9 @@ class ResidualPPOCfg:
     curriculum: bool = False
     """Goal-distance curriculum: the maximum goal distance grows from min + 0.5 m to max."""
     curriculum_iterations: int = 100
-    route: Literal["straight", "planned"] = "straight"
-    """The route the base and residual see in training (``SimCfg.route``; planned: A*)."""
+    route: Literal["planned", "oracle", "straight"] = "planned"
+    """The route the base and residual see in training (``SimCfg.route``): A* on the building's
+    map (default), on the true map, or the paper's straight line."""
     start_heading_spread: float | None = None
     """Easy starts: the robot starts facing the goal +- this (radians); None: uniform yaw."""
     init_std: float = 0.1

@@ -1,0 +1,78 @@
+"""Routes as the policy sees them: a path cut into robot-frame segments (NumPy only).
+
+One home for the rule that turns a route (a polyline of (x, y) poses, e.g. an A* path or a
+``nav_msgs/Path`` from a global planner) into the model's ``route`` / ``route_mask``
+inputs. The simulator's ``RoutePlanner`` and the deployment runtime's ``Navigator`` both
+call ``path_segments``, so a policy sees the same route on a robot as in training. No
+PyTorch here: the runtime imports this module.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+PROGRESS_WINDOW = 60
+"""Path points searched ahead of the current progress for the robot's nearest point."""
+
+
+def resample(points: np.ndarray, spacing: float, keep_end: bool = False) -> np.ndarray:
+    """Points every ``spacing`` metres along a polyline (the first point included)."""
+    if len(points) < 2:
+        return points.copy()
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    stations = np.arange(0.0, arc[-1] + 1e-9, spacing)
+    if keep_end and arc[-1] - stations[-1] > 1e-6:
+        stations = np.append(stations, arc[-1])
+    return np.stack([np.interp(stations, arc, points[:, 0]), np.interp(stations, arc, points[:, 1])], 1)
+
+
+def to_robot_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """World points (K, 2) in the frame of ``pose`` = (x, y, yaw)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    d = points - pose[:2]
+    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], 1)
+
+
+def advance(path: np.ndarray, progress: int, xy: np.ndarray) -> int:
+    """Index of the path point nearest ``xy`` at or after ``progress`` (never moves backwards)."""
+    window = path[progress : progress + PROGRESS_WINDOW]
+    return progress + int(np.argmin(np.linalg.norm(window - xy[:2], axis=1)))
+
+
+def path_segments(
+    path: np.ndarray, progress: int, pose: np.ndarray, segments: int, segment_length: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rest of ``path`` (K, 2) after point ``progress`` as (S, 4) robot-frame segments and (S,) mask.
+
+    Like the straight route: segments of ``segment_length`` from the robot along the path
+    (the last one shorter), zero-padded; a path longer than ``segments`` is cut.
+    """
+    pose = np.asarray(pose, dtype=np.float64)
+    route = np.zeros((segments, 4), dtype=np.float32)
+    mask = np.zeros(segments, dtype=bool)
+    pts = np.concatenate([pose[None, :2], np.asarray(path, dtype=np.float64)[progress + 1 :]])
+    local = to_robot_frame(resample(pts, segment_length, keep_end=True), pose)
+    k = min(segments, len(local) - 1)
+    route[:k, :2], route[:k, 2:] = local[:k], local[1 : k + 1]
+    mask[:k] = True
+    return route, mask
+
+
+def straight_route(
+    pose: np.ndarray, goal: np.ndarray, segments: int, segment_length: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Straight route to ``goal`` in the robot frame: (S, 4) segments and (S,) mask (as the simulator)."""
+    dx, dy = float(goal[0] - pose[0]), float(goal[1] - pose[1])
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    local = np.array([c * dx + s * dy, -s * dx + c * dy], dtype=np.float32)
+    length = float(np.linalg.norm(local))
+    direction = local / max(length, 1e-6)
+    k = np.arange(segments, dtype=np.float32)
+    a = np.minimum(k * segment_length, length)
+    b = np.minimum((k + 1) * segment_length, length)
+    mask = k * segment_length < length
+    route = np.concatenate([direction[None] * a[:, None], direction[None] * b[:, None]], axis=1)
+    return (route * mask[:, None]).astype(np.float32), mask

@@ -1,0 +1,128 @@
+"""The teacher's costmap: the building's map, corrected by what its camera has seen.
+
+A robot's costmap starts from the map and is updated by its sensors: obstacles the map
+misses are marked where the camera sees them, and mapped objects that are gone are
+cleared. ``Costmap`` keeps one such grid per env and updates it every step with a 2-D scan
+of the true occupancy inside the camera's horizontal field of view and depth range (rays
+stop at the first obstacle, so nothing behind it is seen).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from numba import njit
+
+from compass.sim.occupancy import OccupancyMap, signed_distance
+
+
+@njit(cache=True)
+def scan_kernel(  # pragma: no cover - compiled
+    truth: np.ndarray,
+    belief: np.ndarray,
+    x0: float,
+    y0: float,
+    yaw: float,
+    hfov: float,
+    max_range: float,
+    n_rays: int,
+    out_rows: np.ndarray,
+    out_cols: np.ndarray,
+) -> tuple[int, int]:
+    """Copy the true cells along ``n_rays`` rays (grid units) into ``belief``.
+
+    Returns (newly marked obstacle cells, written to ``out_rows``/``out_cols`` up to their
+    size; newly cleared cells).
+    """
+    h, w = truth.shape
+    marked = 0
+    cleared = 0
+    for k in range(n_rays):
+        a = yaw - 0.5 * hfov + hfov * (k + 0.5) / n_rays
+        dx, dy = math.cos(a), math.sin(a)
+        t = 0.0
+        while t < max_range:
+            c = int(math.floor(x0 + dx * t))
+            r = int(math.floor(y0 + dy * t))
+            if r < 0 or r >= h or c < 0 or c >= w:
+                break
+            if truth[r, c]:
+                if not belief[r, c]:
+                    belief[r, c] = True
+                    if marked < out_rows.size:
+                        out_rows[marked] = r
+                        out_cols[marked] = c
+                    marked += 1
+                break
+            if belief[r, c]:
+                belief[r, c] = False
+                cleared += 1
+            t += 0.5
+    return marked, cleared
+
+
+class Costmap:
+    """Per-env occupancy the teacher believes: its instance's map plus camera observations."""
+
+    def __init__(
+        self, num_envs: int, grid_shape: tuple[int, int], hfov_deg: float, max_range: float, rays: int
+    ):
+        self.grids = torch.ones(num_envs, *grid_shape, dtype=torch.bool)
+        """(N, H, W) believed occupancy (outside an instance's own grid: occupied)."""
+        self.maps: list[OccupancyMap | None] = [None] * num_envs
+        """Each env's believed map with its SDF as of its last plan (None: not yet built)."""
+        self.dirty = np.zeros(num_envs, dtype=bool)
+        """The grid changed since ``maps`` was built."""
+        self.hfov = math.radians(hfov_deg)
+        self.max_range = max_range
+        self.rays = rays
+        self._rows = np.zeros(4096, dtype=np.int64)
+        self._cols = np.zeros(4096, dtype=np.int64)
+
+    def reset(self, i: int, omap: OccupancyMap) -> None:
+        """Env ``i`` starts over from the building's map ``omap``."""
+        h, w = omap.shape
+        self.grids[i] = True
+        self.grids[i, :h, :w] = torch.from_numpy(omap.occupied)
+        self.maps[i] = omap
+        self.dirty[i] = False
+
+    def observe(self, i: int, truth: OccupancyMap, camera_xy: np.ndarray, yaw: float) -> np.ndarray:
+        """Scan the true world from the camera; world (K, 2) centres of newly seen obstacle cells."""
+        h, w = truth.shape
+        grid = self.grids[i, :h, :w].numpy()
+        res = truth.resolution
+        x0 = (camera_xy[0] - truth.origin[0]) / res
+        y0 = (camera_xy[1] - truth.origin[1]) / res
+        marked, cleared = scan_kernel(
+            truth.occupied,
+            grid,
+            x0,
+            y0,
+            yaw,
+            self.hfov,
+            self.max_range / res,
+            self.rays,
+            self._rows,
+            self._cols,
+        )
+        if marked or cleared:
+            self.dirty[i] = True
+        k = min(marked, self._rows.size)
+        return truth.cell_to_world(self._rows[:k], self._cols[:k])
+
+    def current(self, i: int, template: OccupancyMap) -> OccupancyMap:
+        """Env ``i``'s believed map with an up-to-date SDF (recomputed only if it changed)."""
+        cached = self.maps[i]
+        if cached is not None and not self.dirty[i]:
+            return cached
+        h, w = template.shape
+        occ = self.grids[i, :h, :w].numpy().copy()
+        omap = OccupancyMap(
+            occ, signed_distance(occ, template.resolution), template.origin, template.resolution
+        )
+        self.maps[i] = omap
+        self.dirty[i] = False
+        return omap
