@@ -59,6 +59,9 @@ class TeacherCfg:
     """How far the camera sees obstacles, m (the camera's depth range)."""
     sensor_rays: int = 192
     """Rays of the costmap scan across the camera's horizontal field of view."""
+    proximity_range: float = 0.3
+    """Beyond its footprint's circumscribed radius, how far the robot senses all round (bumpers,
+    proximity sensors); everything else it knows of the world comes from the map and camera."""
     oracle_map: bool = False
     """Plan on the true map and ignore the camera (the privileged teacher of the paper's task)."""
 
@@ -96,12 +99,13 @@ class Teacher:
         return inst.omap if self.cfg.oracle_map else inst.map
 
     def _start_episode(self, i: int, pose: np.ndarray, goal: np.ndarray) -> None:
-        """Forget what the camera saw; take the env's own plan if it is the same plan."""
+        """Plan a new episode on the map (the env's own plan if it is the same plan)."""
         env = self.env
-        omap = self._map(i)
-        self.costmap.reset(i, omap)
+        omap = self._map(i) if self.cfg.oracle_map else self.costmap.current(i, self._map(i))
         shared = (
-            env.planner is not None
+            not self.costmap.dirty[i]
+            and omap is self._map(i)
+            and env.planner is not None
             and env.cfg.route == ("oracle" if self.cfg.oracle_map else "planned")
             and abs(env.planner.inflation - self.inflation) < 1e-9
             and env.planner.paths[i] is not None
@@ -114,7 +118,7 @@ class Teacher:
             assert path is not None
             self.planner.set_path(i, path, goal)
         else:
-            self.planner.plan(i, pose, goal, 0, omap)
+            self._plan_or_recover(i, pose, goal, omap)
         self._goal_seen[i] = goal[:2]
 
     def update_plans(self) -> None:
@@ -124,11 +128,21 @@ class Teacher:
         goal = env.goal.numpy().astype(np.float64)
         fresh = (env.step_count == 0).numpy()
         cam_x, cam_y = self._camera_xy(pose)
+        starting = [
+            i
+            for i in range(env.num_envs)
+            if not env.parked[i]
+            and (self.paths[i] is None or fresh[i] or not np.allclose(goal[i, :2], self._goal_seen[i]))
+        ]
+        for i in starting:
+            self.costmap.reset(i, self._map(i))
+            if not self.cfg.oracle_map:
+                self._sense_near(i, pose[i])
         for i in range(env.num_envs):
             if env.parked[i]:
                 continue
             replan = False
-            if self.paths[i] is None or fresh[i] or not np.allclose(goal[i, :2], self._goal_seen[i]):
+            if i in starting:
                 self._start_episode(i, pose[i], goal[i])
             else:
                 path = self.paths[i]
@@ -138,13 +152,29 @@ class Teacher:
                 replan = bool(np.linalg.norm(path[j] - pose[i, :2]) > self.cfg.replan_deviation)
             if not self.cfg.oracle_map:
                 truth = env.instances[int(env.instance[i])].omap
+                if i not in starting:
+                    self._sense_near(i, pose[i])
                 seen = self.costmap.observe(i, truth, np.array([cam_x[i], cam_y[i]]), float(pose[i, 2]))
                 if len(seen) and self._on_path(i, seen):
                     replan = True
                     self.replans[i] += 1
             if replan:
                 omap = self.costmap.current(i, self._map(i)) if not self.cfg.oracle_map else self._map(i)
-                self.planner.plan(i, pose[i], goal[i], 0, omap)
+                self._plan_or_recover(i, pose[i], goal[i], omap)
+
+    def _sense_near(self, i: int, pose: np.ndarray) -> None:
+        truth = self.env.instances[int(self.env.instance[i])].omap
+        radius = self.env.embodiment.footprint.circumscribed_radius + self.cfg.proximity_range
+        self.costmap.sense_near(i, truth, pose, radius)
+
+    def _plan_or_recover(self, i: int, pose: np.ndarray, goal: np.ndarray, omap: OccupancyMap) -> None:
+        """Plan on ``omap``; if no path, forget what was seen (a costmap reset) and plan on the map."""
+        failures = self.planner.plan_failures
+        self.planner.plan(i, pose, goal, 0, omap)
+        if self.planner.plan_failures > failures and not self.cfg.oracle_map:
+            self.costmap.reset(i, self._map(i))
+            self._sense_near(i, pose)
+            self.planner.plan(i, pose, goal, 0, self.costmap.current(i, self._map(i)))
 
     def _camera_xy(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         fwd = self.env.embodiment.camera.forward

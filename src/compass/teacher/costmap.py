@@ -113,6 +113,28 @@ class Costmap:
         k = min(marked, self._rows.size)
         return truth.cell_to_world(self._rows[:k], self._cols[:k])
 
+    def sense_near(self, i: int, truth: OccupancyMap, xy: np.ndarray, radius: float) -> None:
+        """Copy the true cells within ``radius`` of the robot's centre (its proximity ring).
+
+        The camera never sees the ground under and beside the robot; without this a map
+        object drawn where the robot stands (a misplaced one) pins it in place, and it could
+        back or turn into something the map misses.
+        """
+        res = truth.resolution
+        (r,), (c,) = truth.world_to_cell(np.asarray(xy[:2], dtype=np.float64)[None])
+        k = int(np.ceil(radius / res))
+        h, w = truth.shape
+        r0, r1, c0, c1 = max(0, r - k), min(h, r + k + 1), max(0, c - k), min(w, c + k + 1)
+        if r1 <= r0 or c1 <= c0:
+            return
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        disc = (rr - r) ** 2 + (cc - c) ** 2 <= k * k
+        grid = self.grids[i, :h, :w].numpy()
+        window, seen = grid[r0:r1, c0:c1], truth.occupied[r0:r1, c0:c1]
+        if (window[disc] != seen[disc]).any():
+            window[disc] = seen[disc]
+            self.dirty[i] = True
+
     def current(self, i: int, template: OccupancyMap) -> OccupancyMap:
         """Env ``i``'s believed map with an up-to-date SDF (recomputed only if it changed)."""
         cached = self.maps[i]
