@@ -67,8 +67,10 @@ def worker(backend: str, model: str, steps: int, warmup: int) -> dict:
 
         torch.set_num_threads(1)
         from compass.export import build_step
+        from compass.train.checkpoint import resolve_checkpoint
 
-        step, info = build_step(model, "g1" if "generalist" in model else None)
+        kind = resolve_checkpoint(model)[1].get("kind")  # a generalist is built for one robot
+        step, info = build_step(model, "g1" if kind == "generalist" else None)
         feeds = {k: torch.from_numpy(v) for k, v in _inputs(info, rng).items()}
         names = list(feeds)  # the torch step takes every input (the base ignores goal_heading)
         with torch.inference_mode():

@@ -3,7 +3,8 @@
 Trains a few iterations of the preset's residual PPO (its envs, steps and epochs) on one
 robot with the MLP critic and with the depth critic at the given pooling factors, and
 prints one JSON object per critic with the median seconds per iteration (the first
-iteration is left out as warm-up) and the ratio to the MLP critic:
+iteration is left out as warm-up), the env-steps per second of the whole loop (rollout of
+simulator + frozen base + actor, and the PPO update) and the ratio to the MLP critic:
 
     python benchmarks/rl_iteration.py --base runs/standard/il [--pools 4,1] [--iterations 4]
 """
@@ -43,8 +44,11 @@ def main() -> None:
     parser.add_argument("--embodiment", default="h1")
     parser.add_argument("--pools", default="4,1", help="depth-critic pooling factors to time")
     parser.add_argument("--iterations", type=int, default=4)
+    parser.add_argument("--route", default=None, help="SimCfg.route (default: the preset's)")
     args = parser.parse_args()
     cfg = dataclasses.replace(get_preset(args.preset).rl, embodiment=args.embodiment)
+    if args.route is not None:
+        cfg = dataclasses.replace(cfg, route=args.route)
     mlp = seconds_per_iteration(args.base, cfg, args.iterations)
     common = {
         "preset": args.preset,
@@ -52,11 +56,23 @@ def main() -> None:
         "num_envs": cfg.num_envs,
         "cpus": os.cpu_count(),
     }
-    print(json.dumps({"critic": "mlp", "s_per_iteration": round(mlp, 2), "ratio": 1.0, **common}), flush=True)
+    steps = cfg.num_envs * cfg.steps_per_env
+    row = {
+        "critic": "mlp",
+        "s_per_iteration": round(mlp, 2),
+        "env_steps_per_s": round(steps / mlp),
+        "ratio": 1.0,
+    }
+    print(json.dumps({**row, **common, "route": cfg.route}), flush=True)
     for pool in (int(p) for p in args.pools.split(",")):
         depth_cfg = dataclasses.replace(cfg, depth_critic=True, depth_critic_pool=pool)
         s = seconds_per_iteration(args.base, depth_cfg, args.iterations)
-        row = {"critic": f"depth (pool {pool})", "s_per_iteration": round(s, 2), "ratio": round(s / mlp, 2)}
+        row = {
+            "critic": f"depth (pool {pool})",
+            "s_per_iteration": round(s, 2),
+            "env_steps_per_s": round(steps / s),
+            "ratio": round(s / mlp, 2),
+        }
         print(json.dumps({**row, **common}), flush=True)
 
 

@@ -200,6 +200,21 @@ def test_proximity_term_measures_clearance_to_the_nearest_wall(tmp_path):
         make_env(scene, render=False).clearance(env.pose, env.instance)
 
 
+def test_distance_term_charges_every_step_away_from_the_goal(open_scene):
+    from compass.train.residual_rl import ResidualPPOCfg
+
+    weights = ResidualPPOCfg().reward_weights
+    assert weights is not None and weights["distance"] < 0  # the RL default charges for stalling
+    env = make_env(open_scene, render=False, route="straight", reward_weights=weights)
+    env.place([0], torch.tensor([[2.0, 2.0, 0.0]]), torch.tensor([[5.0, 6.0, 0.0]]), instance=0)
+    total = 0.0
+    for _ in range(5):  # standing still: no progress, but the distance cost every step
+        _, reward, _, _, info = env.step(torch.zeros(1, 3))
+        assert abs(float(info["reward_terms"]["distance"][0]) - weights["distance"] * 5.0) < 1e-2
+        total += float(reward[0])
+    assert total == pytest.approx(5 * 5.0 * weights["distance"], abs=0.05)
+
+
 def test_bad_actions_raise_one_line_errors(open_scene):
     env = make_env(open_scene, n=2, render=False)
     env.reset()

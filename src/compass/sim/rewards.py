@@ -59,8 +59,18 @@ def proximity(s: StepState) -> torch.Tensor:
     return (1.0 - s.clearance / PROXIMITY_MARGIN).clamp(0.0, 1.0)
 
 
+def distance_to_goal(s: StepState) -> torch.Tensor:
+    """Distance to the goal after the step, metres (give it a negative weight: a cost per step).
+
+    The COMPASS authors' main term (-||goal|| x 0.1 s per step): unlike ``progress``, it
+    makes standing still cost, so a policy cannot trade reaching the goal for a safe stall.
+    """
+    return s.distance
+
+
 REWARD_TERMS: dict[str, Callable[[StepState], torch.Tensor]] = {
     "progress": progress_to_goal,
+    "distance": distance_to_goal,
     "goal_reached": goal_reached,
     "collision": collision,
     "fall": fall,

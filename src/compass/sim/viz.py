@@ -40,6 +40,8 @@ Policy = Callable[[Obs, NavVecEnv], torch.Tensor]
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 _FREE, _MARGIN, _OCCUPIED = (247, 247, 245), (208, 214, 226), (62, 62, 70)
+_UNMAPPED, _PHANTOM = (232, 120, 20), (196, 170, 230)
+"""Obstacles the building's map misses, and map obstacles that are not there."""
 _ROBOT, _GOAL, _FOV = "tab:blue", "tab:red", (1.0, 0.75, 0.1)
 
 
@@ -125,12 +127,19 @@ def _to_scene(pose: np.ndarray, body_points: np.ndarray) -> np.ndarray:
 
 
 def map_background(instance: SceneInstance, env: NavVecEnv) -> np.ndarray:
-    """(H, W, 3) uint8 occupancy picture, row 0 = lowest y (draw with ``origin='lower'``)."""
+    """(H, W, 3) uint8 occupancy picture, row 0 = lowest y (draw with ``origin='lower'``).
+
+    Where the building's map differs from the world: obstacles it misses in orange, map
+    obstacles that are not there (misplaced objects) in lilac.
+    """
     omap = instance.omap
     image = np.empty((*omap.shape, 3), dtype=np.uint8)
     image[:] = _FREE
     image[~traversable(omap, env.embodiment)] = _MARGIN
     image[omap.occupied] = _OCCUPIED
+    if instance.map is not omap:
+        image[instance.map.occupied & ~omap.occupied] = _PHANTOM
+        image[omap.occupied & ~instance.map.occupied] = _UNMAPPED
     return image
 
 
@@ -207,6 +216,8 @@ def _legend_handles(env: NavVecEnv) -> list[Artist]:
     return [
         Patch(fc=np.array(_OCCUPIED) / 255, label=f"blocks {emb.name} (below {emb.height:g} m)"),
         Patch(fc=np.array(_MARGIN) / 255, label="too close for the centre"),
+        Patch(fc=np.array(_UNMAPPED) / 255, label="not on the building's map"),
+        Patch(fc=np.array(_PHANTOM) / 255, label="on the map, not there"),
         Patch(fc=_ROBOT, ec="navy", label="footprint + heading"),
         Patch(fc=(*_FOV, 0.3), ec=_FOV, label="camera field of view"),
         Line2D([], [], color=_GOAL, ls=":", marker=".", label=f"route ({seg:g} m segments)"),

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -30,6 +30,16 @@ from compass.sim.env import SimCfg
 from compass.train.checkpoint import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
 from compass.train.il import load_base_policy
 from compass.train.residual_env import ResidualNavEnv
+
+
+def _rl_rewards() -> dict[str, float]:
+    """The simulator's terms plus the authors' distance cost (-0.1 per metre per 0.1 s step).
+
+    With ``progress`` alone a time-out costs nothing while a collision costs 100, so PPO
+    learned to stop short of the goal near obstacles (Carter's specialist timed out up to
+    42 % of its trials); the distance term charges every step spent away from the goal.
+    """
+    return {"progress": 10.0, "distance": -0.1, "goal_reached": 200.0, "collision": -100.0, "fall": -100.0}
 
 
 @dataclass(frozen=True)
@@ -75,8 +85,9 @@ class ResidualPPOCfg:
     max_grad_norm: float = 1.0
     reward_scale: float = 0.1
     """Rewards are multiplied by this for PPO (the env's goal bonus is 200)."""
-    reward_weights: dict[str, float] | None = None
-    """Reward terms and weights (None: the simulator's, ``SimCfg.reward_weights``); e.g.
+    reward_weights: dict[str, float] | None = field(default_factory=_rl_rewards)
+    """Reward terms and weights (None: the simulator's, ``SimCfg.reward_weights``). The default
+    adds the authors' per-step distance cost to the simulator's terms (see ``_rl_rewards``); e.g.
     ``--set 'reward_weights={progress: 10, goal_reached: 200, collision: -100, fall: -100, proximity: -1}'``."""
     seed: int = 0
 
