@@ -78,20 +78,25 @@ class RoutePlanner:
         self.progress[i] = 0
         self._goal_seen[i] = path[-1] if goal is None else goal[:2]
 
+    def needs_plan(self, i: int, goal: np.ndarray, fresh: bool) -> bool:
+        """Whether env ``i`` has no path for ``goal`` yet (none, a new episode, or a new goal)."""
+        return self.paths[i] is None or bool(fresh) or not np.allclose(goal[:2], self._goal_seen[i])
+
+    def strayed(self, i: int, pose: np.ndarray) -> bool:
+        """Advance env ``i``'s progress to ``pose``; whether it is too far from its path."""
+        path = self.paths[i]
+        assert path is not None
+        j = advance(path, int(self.progress[i]), pose)
+        self.progress[i] = j
+        return bool(np.linalg.norm(path[j] - pose[:2]) > self.replan_deviation)
+
     def update(
         self, pose: np.ndarray, goal: np.ndarray, instance: np.ndarray, fresh: np.ndarray
     ) -> list[int]:
         """Plan for envs whose episode is ``fresh``, whose goal changed or that strayed; returns them."""
         planned = []
         for i in range(self.num_envs):
-            path = self.paths[i]
-            if path is None or fresh[i] or not np.allclose(goal[i, :2], self._goal_seen[i]):
-                self.plan(i, pose[i], goal[i], int(instance[i]))
-                planned.append(i)
-                continue
-            j = advance(path, int(self.progress[i]), pose[i])
-            self.progress[i] = j
-            if np.linalg.norm(path[j] - pose[i, :2]) > self.replan_deviation:
+            if self.needs_plan(i, goal[i], fresh[i]) or self.strayed(i, pose[i]):
                 self.plan(i, pose[i], goal[i], int(instance[i]))
                 planned.append(i)
         return planned

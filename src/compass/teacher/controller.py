@@ -22,7 +22,7 @@ from compass.sim.env import NavVecEnv
 from compass.sim.locomotion import integrate_pose
 from compass.sim.occupancy import OccupancyMap, traversal_radius
 from compass.sim.planner import RoutePlanner
-from compass.sim.route import advance, resample, to_robot_frame
+from compass.sim.route import resample, to_robot_frame
 from compass.teacher.costmap import Costmap
 
 
@@ -78,7 +78,6 @@ class Teacher:
             env.num_envs, env.grid_shape, env.cfg.camera.hfov_deg, self.cfg.sensor_range, self.cfg.sensor_rays
         )
         self._pool_id = -1
-        self._goal_seen = np.full((env.num_envs, 2), np.nan)
         self.replans = np.zeros(env.num_envs, dtype=np.int64)
         """Plans made because the camera showed an obstacle on the path, per env (cumulative)."""
 
@@ -119,7 +118,6 @@ class Teacher:
             self.planner.set_path(i, path, goal)
         else:
             self._plan_or_recover(i, pose, goal, omap)
-        self._goal_seen[i] = goal[:2]
 
     def update_plans(self) -> None:
         """Plan for new episodes, look with the camera, replan where the path is blocked or left."""
@@ -128,32 +126,21 @@ class Teacher:
         goal = env.goal.numpy().astype(np.float64)
         fresh = (env.step_count == 0).numpy()
         cam_x, cam_y = self._camera_xy(pose)
-        starting = [
-            i
-            for i in range(env.num_envs)
-            if not env.parked[i]
-            and (self.paths[i] is None or fresh[i] or not np.allclose(goal[i, :2], self._goal_seen[i]))
-        ]
-        for i in starting:
-            self.costmap.reset(i, self._map(i))
-            if not self.cfg.oracle_map:
-                self._sense_near(i, pose[i])
         for i in range(env.num_envs):
             if env.parked[i]:
                 continue
             replan = False
-            if i in starting:
+            if self.planner.needs_plan(i, goal[i], fresh[i]):
+                self.costmap.reset(i, self._map(i))
+                if not self.cfg.oracle_map:
+                    self._sense_near(i, pose[i])
                 self._start_episode(i, pose[i], goal[i])
             else:
-                path = self.paths[i]
-                assert path is not None
-                j = advance(path, int(self.planner.progress[i]), pose[i])
-                self.planner.progress[i] = j
-                replan = bool(np.linalg.norm(path[j] - pose[i, :2]) > self.cfg.replan_deviation)
+                if not self.cfg.oracle_map:
+                    self._sense_near(i, pose[i])
+                replan = self.planner.strayed(i, pose[i])
             if not self.cfg.oracle_map:
                 truth = env.instances[int(env.instance[i])].omap
-                if i not in starting:
-                    self._sense_near(i, pose[i])
                 seen = self.costmap.observe(i, truth, np.array([cam_x[i], cam_y[i]]), float(pose[i, 2]))
                 if len(seen) and self._on_path(i, seen):
                     replan = True
