@@ -108,3 +108,39 @@ def test_a_map_mismatch_outside_0_1_is_refused_in_one_line(value, tmp_path, caps
     assert not out.exists()
     with pytest.raises(ValueError, match="map_mismatch"):
         make_env(_corridor(tmp_path), render=False, map_mismatch=1.5)
+
+
+def test_blocked_share_redraws_tasks_until_their_map_route_is_blocked_or_clear():
+    def blocked(share: float | None) -> tuple[float, int]:
+        env = make_env(
+            "warehouse_multi_rack",
+            embodiment="h1",
+            n=16,
+            render=False,
+            pool_size=2,
+            seed=2,
+            blocked_share=share,
+        )
+        rates = []
+        for _ in range(3):
+            env.reset()
+            rates.append(float(env.map_blocked.float().mean()))
+            # the first route was planned when the task was drawn: observing plans nothing more
+            plans = env.planner.plans
+            env.observe()
+            assert env.planner.plans == plans
+            for i in range(env.num_envs):  # the flag is the first route's, as without the share
+                inst = env.instances[int(env.instance[i])]
+                assert inst.path_blocked(env.planner.paths[i]) == bool(env.map_blocked[i])
+        return float(np.mean(rates)), env.planner.plans
+
+    natural, _ = blocked(None)
+    assert blocked(0.0)[0] == 0.0
+    assert blocked(1.0)[0] > max(0.8, natural + 0.3)
+
+
+def test_blocked_share_is_refused_outside_0_1_or_without_a_map_route():
+    with pytest.raises(ValueError, match="blocked_share"):
+        make_env("office", render=False, blocked_share=1.5)
+    with pytest.raises(ValueError, match="blocked_share"):
+        make_env("office", render=False, blocked_share=0.5, route="straight")

@@ -91,6 +91,10 @@ class RecordCfg:
     planned_route_prob: float = 0.75
     """Probability that an episode's route is the simulator's (A* on the building's map, the
     default task), not the straight line (the paper's task)."""
+    blocked_share: float | None = 0.5
+    """Share of episodes whose map route runs into something the map misses (about a quarter
+    as tasks come, ``SimCfg.blocked_share``): more demonstrations of the teacher going round
+    what the map does not show. None: tasks as they come."""
     keep_failures: bool = False
     """Keep episodes that did not reach the goal (collisions under noise, time-outs)."""
     seed: int = 0
@@ -100,6 +104,8 @@ class RecordCfg:
             raise ValueError("episodes and num_envs must be >= 1")
         if not (0 <= self.noise_prob <= 1 and 0 <= self.planned_route_prob <= 1):
             raise ValueError("noise_prob and planned_route_prob must be in [0, 1]")
+        if self.blocked_share is not None and not 0 <= self.blocked_share <= 1:
+            raise ValueError("blocked_share must be in [0, 1]")
 
     @property
     def config_hash(self) -> str:
@@ -148,6 +154,7 @@ def record_demos(
             camera=CameraCfg(cfg.camera_height, cfg.camera_width),
             seed=cfg.seed + 1000 * done_before,
             final_observation=False,
+            blocked_share=cfg.blocked_share,
         )
         env = NavVecEnv(sim)
         teacher = Teacher(env, teacher_cfg)

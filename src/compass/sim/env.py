@@ -109,6 +109,12 @@ class SimCfg:
     map_mismatch: float | None = None
     """Share of movable objects the building's map misses or misplaces, in [0, 1]; 0 = the
     true map, None = the family's default (``compass.sim.mapping.MAP_MISMATCH``)."""
+    blocked_share: float | None = None
+    """Training only, with ``route="planned"``: the share of episodes whose first route runs
+    into something the map misses (each episode's task is redrawn in its scene instance, up
+    to ``blocked_tries`` times, until its route is blocked or clear as drawn; the family mix
+    stays). None: tasks as they come (evaluation)."""
+    blocked_tries: int = 16
     occupancy_resolution: float = DEFAULT_RESOLUTION
     ray_backend: str = "embree"
     ray_threads: int | None = None
@@ -125,6 +131,13 @@ class SimCfg:
             raise ValueError("need 0 < goal_min_distance <= goal_max_distance")
         if self.map_mismatch is not None:
             check_mismatch(self.map_mismatch)
+        if self.blocked_share is not None:
+            if not 0.0 <= self.blocked_share <= 1.0:
+                raise ValueError(f"blocked_share must be in [0, 1], got {self.blocked_share}")
+            if self.route != "planned":
+                raise ValueError("blocked_share needs route='planned' (only a map route can be blocked)")
+        if self.blocked_tries < 1:
+            raise ValueError("blocked_tries must be >= 1")
         if self.start_heading_spread is not None and not 0 <= self.start_heading_spread <= np.pi:
             raise ValueError("start_heading_spread must be in [0, pi] radians")
         unknown = sorted(set(self.reward_weights) - set(REWARD_TERMS))
@@ -212,6 +225,8 @@ class NavVecEnv:
         map, runs into something the map misses (the camera must find the way round)."""
         self.planner: RoutePlanner | None = None
         """The A* route planner when ``cfg.route`` is ``planned`` or ``oracle``."""
+        self._preplanned = torch.zeros(n, dtype=torch.bool)
+        """Fresh episodes whose first route is planned (when the task was drawn or first observed)."""
         if cfg.route != "straight":
             self.planner = RoutePlanner(n, traversal_radius(self.embodiment))
         self.timing = {"ray_s": 0.0, "step_s": 0.0, "render_s": 0.0}
@@ -297,14 +312,20 @@ class NavVecEnv:
         if env_ids.numel() == 0:
             return
         ids = env_ids.tolist()
+        self.map_blocked[env_ids] = False
+        self._preplanned[env_ids] = False
+        share = self.cfg.blocked_share
         for i in ids:
-            inst = int(self.rng.integers(len(self.instances)))
-            start, goal = self._sample_task(inst)
+            want = None if share is None else bool(self.rng.random() < share)
+            inst = int(self.rng.integers(len(self.instances)))  # tasks are redrawn, the scene is not
+            for _ in range(1 if want is None else self.cfg.blocked_tries):
+                start, goal = self._sample_task(inst)
+                if want is None or self._plan_first(i, start, goal, inst) == want:
+                    break
             self.instance[i] = inst
             self.pose[i] = torch.from_numpy(start).float()
             self.goal[i] = torch.from_numpy(goal).float()
             self.route_blocked[i] = self.instances[inst].line_blocked(start, goal)
-        self.map_blocked[env_ids] = False
         self.loco.reset(env_ids)
         self.prev_action[env_ids] = 0.0
         self.step_count[env_ids] = 0
@@ -352,6 +373,8 @@ class NavVecEnv:
         """
         ids = torch.as_tensor(env_ids, dtype=torch.long)
         self._reset_envs(ids)
+        self._preplanned[ids] = False  # the placed task is planned when observed
+        self.map_blocked[ids] = False
         if instance is not None:
             self.instance[ids] = instance
         self.pose[ids] = torch.as_tensor(pose, dtype=torch.float32).reshape(-1, 3)
@@ -586,11 +609,22 @@ class NavVecEnv:
             **images,
         }
 
+    def _plan_first(self, i: int, start: np.ndarray, goal: np.ndarray, inst: int) -> bool:
+        """Plan env ``i``'s first route for a drawn task; whether the world blocks it."""
+        assert self.planner is not None
+        path = self.planner.plan(i, start, goal, inst)
+        blocked = self.instances[inst].path_blocked(path)
+        self.map_blocked[i] = blocked
+        self._preplanned[i] = True
+        return blocked
+
     def _update_plans(self) -> None:
         """Replan where needed; flag fresh episodes whose route the world blocks."""
         assert self.planner is not None
         pose = self.pose.numpy().astype(np.float64)
-        fresh = (self.step_count == 0).numpy()
+        start = self.step_count == 0
+        fresh = (start & ~self._preplanned).numpy()
+        self._preplanned = start.clone()  # observing again before a step plans nothing more
         replanned = self.planner.update(
             pose, self.goal.numpy().astype(np.float64), self.instance.numpy(), fresh
         )

@@ -67,6 +67,10 @@ class ResidualPPOCfg:
     route: Literal["planned", "oracle", "straight"] = "planned"
     """The route the base and residual see in training (``SimCfg.route``): A* on the building's
     map (default), on the true map, or the paper's straight line."""
+    blocked_share: float | None = 0.5
+    """With ``route="planned"``: share of training episodes whose map route runs into something
+    the map misses (about a quarter as tasks come; ``SimCfg.blocked_share``), so PPO meets the
+    part of the task the map does not solve more often. None: tasks as they come."""
     start_heading_spread: float | None = None
     """Easy starts: the robot starts facing the goal +- this (radians); None: uniform yaw."""
     init_std: float = 0.1
@@ -105,6 +109,7 @@ class ResidualPPOCfg:
             goal_min_distance=self.goal_distance[0],
             goal_max_distance=self.goal_distance[1],
             route=self.route,
+            blocked_share=self.blocked_share if self.route == "planned" else None,
         )
         if self.reward_weights is not None:
             cfg = replace(cfg, reward_weights=dict(self.reward_weights))
