@@ -255,3 +255,18 @@ def test_parked_envs_freeze_and_are_not_rendered(open_scene):
     assert int(obs["rgb"][0].sum()) > 0
     env.reset()
     assert not env.parked.any()
+
+
+def test_falls_off_keeps_a_legged_robot_up_under_wild_commands(open_scene):
+    def falls(enabled: bool) -> int:
+        env = make_env(open_scene, embodiment="h1", n=8, render=False, falls=enabled, seed=1)
+        env.reset()
+        gen = torch.Generator().manual_seed(0)
+        count = 0
+        for _ in range(20):  # SB3's initial policy: N(0, 1) commands
+            _, _, _, _, info = env.step(torch.randn(8, 3, generator=gen))
+            count += int(info["fall"].sum())
+        return count
+
+    assert falls(True) >= 8  # every env falls at least once in 2 s
+    assert falls(False) == 0

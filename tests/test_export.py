@@ -351,3 +351,17 @@ def test_fuzz_valid_inputs_give_commands_within_limits(fuzz_nav, rgb, speed, pos
         assert cmd.ok, cmd.reason
         assert lim.vx_min - 1e-6 <= cmd.vx <= lim.vx_max + 1e-6
         assert abs(cmd.vy) <= lim.vy_max + 1e-6 and abs(cmd.wz) <= lim.wz_max + 1e-6
+
+
+def test_navigator_refuses_a_stamp_far_in_the_future_without_making_it_the_reference(models):
+    nav = Navigator(models["specialist"], "h1")
+    nav.set_goal((4.0, 2.0, 0.0))
+    rgb, speed, pose, _ = _valid()
+    assert nav.step(rgb, speed, pose, 0.1).ok
+    glitch = nav.step(rgb, speed, pose, 0.2e9)  # nanoseconds sent as seconds
+    assert glitch.status is Status.INVALID_INPUT and glitch.is_zero and "max_jump_s" in glitch.reason
+    assert nav.step(rgb, speed, pose, 0.2).ok  # the next good stamp runs: no reset() needed
+    # a real pause: the first stamp after it is refused, the one that follows confirms it
+    assert nav.step(rgb, speed, pose, 300.0).status is Status.INVALID_INPUT
+    assert nav.step(rgb, speed, pose, 300.1).status is Status.STALE  # state reset, new reference
+    assert nav.step(rgb, speed, pose, 300.2).ok

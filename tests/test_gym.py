@@ -63,6 +63,7 @@ def test_random_steps_stay_in_space() -> None:
         assert isinstance(reward, float)
         assert isinstance(terminated, bool) and isinstance(truncated, bool)
         assert all(isinstance(info[k], bool) for k in ("success", "collision", "fall"))
+        assert info["is_success"] == info["success"]
         if terminated or truncated:
             assert info["final_pose"].shape == (3,)
             assert isinstance(info["episode"]["length"], int)

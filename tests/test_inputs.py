@@ -132,3 +132,30 @@ def test_racks_have_floating_shelves_with_open_space_below():
     zr = s.z_ranges
     shelves = (s.classes == 3) & (zr[:, 0] >= 1.4) & (zr[:, 0] <= 1.5)
     assert shelves.sum() > 10
+
+
+def test_numbers_in_exponent_form_are_numbers_and_inf_only_means_no_limit(tmp_path):
+    from compass.config import parse_yaml
+
+    assert parse_yaml("a: 1e9\nb: -2E-3\nc: 3\nd: .5\ne: name") == {
+        "a": 1e9,
+        "b": -0.002,
+        "c": 3,
+        "d": 0.5,
+        "e": "name",
+    }
+    path = tmp_path / "fast.yaml"
+    text = yaml.safe_dump({**ROBOT, "locomotion": {"accel_limit": "1e9", "max_brake_decel": ".inf"}})
+    path.write_text(text.replace("'1e9'", "1e9").replace("'.inf'", ".inf"))
+    emb = load_embodiment(path)
+    assert emb.locomotion.accel_limit == 1e9 and emb.locomotion.max_brake_decel == float("inf")
+    path.write_text(yaml.safe_dump({**ROBOT, "locomotion": {"lag_tau": 0.1}}).replace("0.1", ".nan"))
+    with pytest.raises(ConfigError, match="lag_tau: expected a finite number"):
+        load_embodiment(path)
+
+
+def test_an_evaluation_cell_label_names_a_scene_file_by_its_name():
+    from compass.eval.evaluate import cell_label
+
+    assert cell_label("h1", "office") == "eval h1/office"
+    assert cell_label("/robots/my_bot.yaml", "/maps/floor2.yaml") == "eval my_bot/floor2.yaml"

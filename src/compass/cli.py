@@ -10,13 +10,14 @@ import argparse
 import dataclasses
 import functools
 import sys
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import NoReturn
 
 import torch
 
-from compass import __version__
+from compass import __version__, threads
 from compass.config import ConfigError, override
 from compass.sim.camera import CameraCfg
 from compass.sim.env import ROUTE_KINDS, NavVecEnv, SimCfg
@@ -43,12 +44,6 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(f"{message} (see '{self.prog} --help')")
 
 
-def _check_suffix(path: Path, allowed: Sequence[str], what: str) -> None:
-    """Fail before any work if ``path`` does not end in one of ``allowed``."""
-    if path.suffix.lower() not in allowed:
-        raise ValueError(f"--out: {what} must end in {' or '.join(allowed)}, got '{path.name}'")
-
-
 def _share(text: str) -> float:
     """An argparse type: a number in [0, 1]."""
     try:
@@ -58,6 +53,67 @@ def _share(text: str) -> float:
     if not 0.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text}")
     return value
+
+
+def _count(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum`` (the message names the flag)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got '{text}'") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def _nearest_existing(path: Path) -> Path:
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _check_writable(path: Path, folder: bool) -> None:
+    """Raise ``argparse.ArgumentTypeError`` unless ``path`` (a file or folder) can be written.
+
+    Creates nothing: it finds the nearest existing folder on the way and writes (and removes)
+    a probe file there, which also catches read-only file systems.
+    """
+    if folder and path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is a file, expected a folder")
+    if not folder and path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is a folder, expected a file path")
+    base = _nearest_existing(path if folder else path.parent)
+    if not base.is_dir():
+        raise argparse.ArgumentTypeError(f"cannot create {path}: {base} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=base):
+            pass
+    except OSError as err:
+        raise argparse.ArgumentTypeError(f"cannot write to {base} ({err.strerror or err})") from None
+
+
+def _out_file(*suffixes: str) -> Callable[[str], Path]:
+    """An argparse type: a file path that can be written, ending in one of ``suffixes``."""
+
+    def parse(text: str) -> Path:
+        path = Path(text)
+        if suffixes and path.suffix.lower() not in suffixes:
+            raise argparse.ArgumentTypeError(f"must end in {' or '.join(suffixes)}, got '{path.name}'")
+        _check_writable(path, folder=False)
+        return path
+
+    return parse
+
+
+def _out_dir(text: str) -> Path:
+    """An argparse type: a folder that exists or can be created, and written."""
+    path = Path(text)
+    _check_writable(path, folder=True)
+    return path
 
 
 def _make_env(args: argparse.Namespace) -> NavVecEnv:
@@ -75,7 +131,6 @@ def _make_env(args: argparse.Namespace) -> NavVecEnv:
 def cmd_sim_view(args: argparse.Namespace) -> int:
     """``compass sim view``: write the diagnostic view of a freshly reset env as PNG."""
     out = Path(args.out)
-    _check_suffix(out, (".png",), "the view")
     env = _make_env(args)
     try:
         env.reset()
@@ -89,9 +144,6 @@ def cmd_sim_view(args: argparse.Namespace) -> int:
 def cmd_sim_video(args: argparse.Namespace) -> int:
     """``compass sim video``: roll out a scripted or random policy and write .mp4 / .gif."""
     out = Path(args.out)
-    _check_suffix(out, VIDEO_SUFFIXES, "the video")
-    if args.steps < 1 or args.fps < 1:
-        raise ValueError("--steps and --fps must be >= 1")
     env = _make_env(args)
     policy: Policy = scripted_policy
     if args.policy == "random":
@@ -134,7 +186,6 @@ def cmd_demos_record(args: argparse.Namespace) -> int:
     from compass.progress import progress_bar
 
     out = Path(args.out)
-    _check_suffix(out, (".h5", ".hdf5"), "a demonstration file")
     cfg = RecordCfg(
         episodes=args.episodes,
         scene=args.scene,
@@ -147,13 +198,16 @@ def cmd_demos_record(args: argparse.Namespace) -> int:
     )
     if args.force and out.exists():
         out.unlink()
-    bar = progress_bar(total=cfg.episodes, desc="demos", unit="ep")
+    bars = []  # drawn at the first progress report, after the file was checked
 
     def progress(done: int, total: int) -> None:
-        bar.update(done - bar.n)
+        if not bars:
+            bars.append(progress_bar(total=total, desc="demos", unit="ep"))
+        bars[0].update(done - bars[0].n)
 
     record_demos(cfg, out, progress=progress)
-    bar.close()
+    for bar in bars:
+        bar.close()
     print(f"wrote {out}")
     return 0
 
@@ -200,7 +254,6 @@ def cmd_record(args: argparse.Namespace) -> int:
     from compass.data.specialists import SpecialistRecordCfg, record_specialist
 
     out = Path(args.out)
-    _check_suffix(out, (".h5", ".hdf5"), "a specialist dataset")
     cfg = SpecialistRecordCfg(
         episodes=args.episodes, scene=args.scene, num_envs=args.num_envs, seed=args.seed
     )
@@ -256,6 +309,12 @@ def cmd_export(args: argparse.Namespace) -> int:
     print(
         f"wrote {out}: {info.kind} for {info.embodiment}, image {info.image[0]}x{info.image[1]}, opset {args.opset}"
     )
+    slot = info.extra.get("onehot_slot")
+    if slot is not None:
+        print(
+            f"note: {info.embodiment} was not among the generalist's robots ({', '.join(info.extra['trained'])}); "
+            f"it uses {slot}'s one-hot slot (the nearest by physical embedding)"
+        )
     return 0
 
 
@@ -265,8 +324,8 @@ def cmd_play(args: argparse.Namespace) -> int:
     from compass.eval.play import NavigatorPolicy, model_camera
 
     video = Path(args.out) if args.out else None
-    if video is not None:
-        _check_suffix(video, VIDEO_SUFFIXES, "the video")
+    if args.trials == 0 and video is None:
+        raise ValueError("--trials 0 runs no evaluation: give --out for a video, or --trials >= 1")
     model = Path(args.model)
     if not model.is_file():
         raise ValueError(f"{model}: no such model file (export one with `compass export`)")
@@ -304,33 +363,41 @@ def _add_env_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scene", default="office", help="scene family or scene file path")
     parser.add_argument("--embodiment", default="h1", help="built-in robot name or robot YAML")
     parser.add_argument("--seed", type=int, default=0, help="seed of scenes and tasks")
-    parser.add_argument("--height", type=int, default=64, help="camera image height, pixels")
-    parser.add_argument("--width", type=int, default=96, help="camera image width, pixels")
+    parser.add_argument("--height", type=_count(8), default=64, help="camera image height, pixels")
+    parser.add_argument("--width", type=_count(8), default=96, help="camera image width, pixels")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``compass`` argument parser with its sub-commands."""
     parser = _Parser(prog="compass", description="COMPASS cross-embodiment navigation, CPU first")
     parser.add_argument("--version", action="version", version=f"compass {__version__}")
+    parser.add_argument(
+        "--threads",
+        type=_count(1),
+        default=None,
+        help=f"threads for PyTorch, numba and the ray engine (default: ${threads.ENV_VAR}, else the CPUs this process may use)",
+    )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sim = commands.add_parser("sim", help="look at the simulator")
     sim_commands = sim.add_subparsers(dest="sim_command", required=True, metavar="SIM_COMMAND")
     view = sim_commands.add_parser("view", help="camera images and top-down map as PNG")
     _add_env_args(view)
-    view.add_argument("--out", required=True, help="output .png path")
+    view.add_argument("--out", required=True, type=_out_file(".png"), help="output .png path")
     view.set_defaults(handler=cmd_sim_view)
     video = sim_commands.add_parser("video", help="a rollout of a simple policy as .mp4/.gif")
     _add_env_args(video)
     video.add_argument("--policy", choices=("scripted", "random"), default="scripted")
-    video.add_argument("--steps", type=int, default=200, help="control steps (= frames)")
-    video.add_argument("--fps", type=int, default=10, help="frames per second")
-    video.add_argument("--out", required=True, help="output .mp4 or .gif path")
+    video.add_argument("--steps", type=_count(1), default=200, help="control steps (= frames)")
+    video.add_argument("--fps", type=_count(1), default=10, help="frames per second")
+    video.add_argument(
+        "--out", required=True, type=_out_file(*VIDEO_SUFFIXES), help="output .mp4 or .gif path"
+    )
     video.set_defaults(handler=cmd_sim_video)
 
     pipeline = commands.add_parser("pipeline", help="run the COMPASS workflow with stage checkpoints")
     pipeline.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
-    pipeline.add_argument("--root", default=None, help="output folder (default runs/<preset>)")
+    pipeline.add_argument("--root", type=_out_dir, default=None, help="output folder (default runs/<preset>)")
     pipeline.add_argument("--force", default=None, help="redo this stage (later stages keep their outputs)")
     pipeline.add_argument(
         "--ablations",
@@ -343,22 +410,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
     bench.add_argument("--runs", default=None, help="a pipeline run folder (default runs/<preset>)")
-    bench.add_argument("--out", default="results", help="report folder")
-    bench.add_argument("--trials", type=int, default=None, help="override the preset's trials per cell")
+    bench.add_argument("--out", type=_out_dir, default="results", help="report folder")
+    bench.add_argument("--trials", type=_count(1), default=None, help="override the preset's trials per cell")
     bench.set_defaults(handler=cmd_benchmark)
     pipeline.set_defaults(handler=cmd_pipeline)
 
     demos = commands.add_parser("demos", help="teacher demonstrations")
     demos_commands = demos.add_subparsers(dest="demos_command", required=True, metavar="DEMOS_COMMAND")
     record = demos_commands.add_parser("record", help="record teacher demonstrations to HDF5")
-    record.add_argument("--episodes", type=int, default=200)
-    record.add_argument("--out", required=True, help="output .h5 path (an existing one is resumed)")
+    record.add_argument("--episodes", type=_count(1), default=200)
+    record.add_argument(
+        "--out",
+        required=True,
+        type=_out_file(".h5", ".hdf5"),
+        help="output .h5 path (an existing one is resumed)",
+    )
     record.add_argument("--scene", default="training_mix")
     record.add_argument("--embodiment", default="carter")
-    record.add_argument("--num-envs", type=int, default=16)
-    record.add_argument("--pool-size", type=int, default=8)
-    record.add_argument("--height", type=int, default=64)
-    record.add_argument("--width", type=int, default=96)
+    record.add_argument("--num-envs", type=_count(1), default=16)
+    record.add_argument("--pool-size", type=_count(1), default=8)
+    record.add_argument("--height", type=_count(8), default=64)
+    record.add_argument("--width", type=_count(8), default=96)
     record.add_argument("--seed", type=int, default=0)
     record.add_argument("--force", action="store_true", help="start over instead of resuming")
     record.set_defaults(handler=cmd_demos_record)
@@ -367,17 +439,17 @@ def build_parser() -> argparse.ArgumentParser:
     train_commands = train.add_subparsers(dest="train_command", required=True, metavar="TRAIN_COMMAND")
     il = train_commands.add_parser("il", help="stage 1: world model + base policy from demonstrations")
     il.add_argument("--data", required=True, help="demonstrations .h5")
-    il.add_argument("--out", required=True, help="run folder (resumed if it has checkpoints)")
+    il.add_argument("--out", required=True, type=_out_dir, help="run folder (resumed if it has checkpoints)")
     il.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
-    il.add_argument("--steps", type=int, default=None, help="override the preset's step count")
+    il.add_argument("--steps", type=_count(1), default=None, help="override the preset's step count")
     il.set_defaults(handler=cmd_train_il)
 
     rl = train_commands.add_parser("rl", help="stage 2: residual PPO specialist on the frozen base")
     rl.add_argument("--embodiment", required=True, help="robot to specialise for")
     rl.add_argument("--base", required=True, help="base-policy run folder (stage 1)")
-    rl.add_argument("--out", required=True, help="run folder (resumed if it has checkpoints)")
+    rl.add_argument("--out", required=True, type=_out_dir, help="run folder (resumed if it has checkpoints)")
     rl.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
-    rl.add_argument("--iterations", type=int, default=None, help="override the preset's PPO iterations")
+    rl.add_argument("--iterations", type=_count(1), default=None, help="override the preset's PPO iterations")
     rl.add_argument("--scene", default=None, help="scene subset, e.g. warehouse_multi_rack")
     rl.add_argument("--scratch", action="store_true", help="RL from scratch: no base action")
     rl.add_argument("--depth-critic", action="store_true", help="critic on the privileged depth image")
@@ -399,30 +471,32 @@ def build_parser() -> argparse.ArgumentParser:
 
     rec = commands.add_parser("record", help="stage 3: roll out a specialist for distillation")
     rec.add_argument("--policy", required=True, help="specialist run folder")
-    rec.add_argument("--out", required=True, help="output .h5 (an existing one is resumed)")
-    rec.add_argument("--episodes", type=int, default=256)
+    rec.add_argument(
+        "--out", required=True, type=_out_file(".h5", ".hdf5"), help="output .h5 (an existing one is resumed)"
+    )
+    rec.add_argument("--episodes", type=_count(1), default=256)
     rec.add_argument("--scene", default="training_mix")
-    rec.add_argument("--num-envs", type=int, default=32)
+    rec.add_argument("--num-envs", type=_count(1), default=32)
     rec.add_argument("--seed", type=int, default=500)
     rec.set_defaults(handler=cmd_record)
 
     dis = commands.add_parser("distill", help="stage 3: distil specialists into one generalist")
     dis.add_argument("--data", required=True, help="folder of specialist .h5 datasets")
-    dis.add_argument("--out", required=True, help="generalist run folder")
+    dis.add_argument("--out", required=True, type=_out_dir, help="generalist run folder")
     dis.add_argument("--embedding", choices=("physical", "onehot"), default="physical")
     dis.add_argument("--loss", choices=("kl", "mse"), default="kl")
     dis.add_argument(
         "--episodes", choices=("all", "good"), default="all", help="all episodes or successful ones"
     )
-    dis.add_argument("--steps", type=int, default=4000)
+    dis.add_argument("--steps", type=_count(1), default=4000)
     dis.set_defaults(handler=cmd_distill)
 
     ev = commands.add_parser("eval", help="closed-loop SR / WTT of a policy")
     ev.add_argument("--policy", required=True, help="a run folder, or 'teacher'")
     ev.add_argument("--embodiment", default="carter")
     ev.add_argument("--scenes", default="warehouse_single_rack,warehouse_multi_rack,office,combined")
-    ev.add_argument("--trials", type=int, default=128)
-    ev.add_argument("--num-envs", type=int, default=16)
+    ev.add_argument("--trials", type=_count(1), default=128)
+    ev.add_argument("--num-envs", type=_count(1), default=16)
     ev.add_argument("--seed", type=int, default=1000)
     ev.add_argument(
         "--route",
@@ -436,13 +510,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="share of movable objects the building's map misses, in [0, 1] (0: true map; default: per family)",
     )
-    ev.add_argument("--out", default=None, help="write the JSON result file here")
+    ev.add_argument("--out", type=_out_file(".json"), default=None, help="write the JSON result file here")
     ev.set_defaults(handler=cmd_eval)
 
     ex = commands.add_parser("export", help="export a base / specialist / generalist to ONNX")
     ex.add_argument("--policy", required=True, help="a base, specialist or generalist run folder")
     ex.add_argument("--embodiment", default=None, help="robot (name or YAML); needed for a generalist")
-    ex.add_argument("--out", required=True, help="output .onnx file")
+    ex.add_argument("--out", required=True, type=_out_file(".onnx"), help="output .onnx file")
     ex.add_argument("--opset", type=int, default=17)
     ex.set_defaults(handler=cmd_export)
 
@@ -450,12 +524,17 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--model", required=True, help="an exported .onnx model")
     play.add_argument("--embodiment", default="carter")
     play.add_argument("--scene", default="warehouse_multi_rack")
-    play.add_argument("--out", default=None, help="write a video (.mp4/.gif) of one robot here")
-    play.add_argument("--steps", type=int, default=300, help="video length in control steps")
-    play.add_argument("--trials", type=int, default=64, help="episodes for SR / WTT (0: video only)")
-    play.add_argument("--num-envs", type=int, default=16)
+    play.add_argument(
+        "--out",
+        type=_out_file(*VIDEO_SUFFIXES),
+        default=None,
+        help="write a video (.mp4/.gif) of one robot here",
+    )
+    play.add_argument("--steps", type=_count(1), default=300, help="video length in control steps")
+    play.add_argument("--trials", type=_count(0), default=64, help="episodes for SR / WTT (0: video only)")
+    play.add_argument("--num-envs", type=_count(1), default=16)
     play.add_argument("--seed", type=int, default=1000)
-    play.add_argument("--json", default=None, help="write the evaluation JSON here")
+    play.add_argument("--json", type=_out_file(".json"), default=None, help="write the evaluation JSON here")
     play.add_argument(
         "--goal-tolerance", type=float, default=None, help="Navigator stops within this distance (m)"
     )
@@ -478,6 +557,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as done:  # --help and --version
         return done.code if isinstance(done.code, int) else 0
     try:
+        threads.configure(args.threads)
         return int(args.handler(args))
     except (ConfigError, ValueError) as err:
         return _fail(str(err))

@@ -8,6 +8,8 @@ that names the offending field, so a typo in a user's file never passes silently
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 import types
 import typing
 from collections.abc import Mapping
@@ -87,6 +89,19 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     return value
 
 
+def _check_finite(value: Any, default: Any, where: str) -> None:
+    """Refuse NaN and infinite numbers; ``.inf`` only where the default is inf ("no limit")."""
+    if isinstance(value, float) and not math.isfinite(value):
+        if not (value == math.inf and default == math.inf):
+            raise ConfigError(f"{where}: expected a finite number, got {value}")
+    elif isinstance(value, tuple | list):
+        for i, v in enumerate(value):
+            _check_finite(v, None, f"{where}[{i}]")
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            _check_finite(v, None, f"{where}.{k}")
+
+
 def from_dict(cls: type[T], data: Any, where: str | None = None) -> T:
     """Build dataclass ``cls`` from a mapping, validating keys and types recursively."""
     where = where or cls.__name__
@@ -102,6 +117,7 @@ def from_dict(cls: type[T], data: Any, where: str | None = None) -> T:
     for name, field in fields.items():
         if name in data:
             kwargs[name] = _coerce(data[name], hints[name], f"{where}.{name}")
+            _check_finite(kwargs[name], field.default, f"{where}.{name}")
         elif field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
             raise ConfigError(f"{where}: missing required field '{name}'")
     try:
@@ -122,7 +138,7 @@ def override(cfg: T, assignments: list[str] | tuple[str, ...]) -> T:
         if key not in data:
             raise ConfigError(f"override '{item}': unknown field '{key}' (known: {', '.join(data)})")
         try:
-            data[key] = yaml.safe_load(raw)
+            data[key] = parse_yaml(raw)
         except yaml.YAMLError as err:
             raise ConfigError(f"override '{item}': malformed value") from err
     return from_dict(type(cfg), data)
@@ -139,13 +155,36 @@ def to_dict(cfg: Any) -> Any:
     return cfg
 
 
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 numbers: ``1e9`` and ``1E-3`` are floats, not strings."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml(text: str) -> Any:
+    """Parse YAML text (safe loader, YAML 1.2 numbers)."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+
+
 def load_yaml(path: str | Path) -> Any:
     """Read a YAML file, turning parse errors into a one-line ``ConfigError``."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: file not found")
     try:
-        return yaml.safe_load(path.read_text())
+        return parse_yaml(path.read_text())
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = f" line {mark.line + 1}" if mark is not None else ""

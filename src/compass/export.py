@@ -176,6 +176,10 @@ def build_step(policy_dir: str | Path, embodiment: str | Path | None) -> tuple[B
         step, name = GeneralistStep(base, gen.model.eval()), f"generalist-{gen.cfg.embedding}"
         vector = embedding_for(emb, gen.cfg.embedding, gen.trained)
         info = {"embedding": [float(v) for v in vector], "trained": gen.trained}
+        if gen.cfg.embedding == "onehot" and emb.name not in gen.trained:
+            from compass.models.generalist import nearest_trained
+
+            info["onehot_slot"] = nearest_trained(emb, [get_embodiment(t) for t in gen.trained])
     else:
         raise CheckpointError(f"{policy_dir}: unknown checkpoint kind {kind!r}")
     info.update(step_info(base.cfg, name, emb, Path(policy_dir)))

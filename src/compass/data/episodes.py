@@ -30,7 +30,13 @@ class EpisodeWriter:
         self.path = path
         self.fields = fields
         fresh = not path.exists()
-        self.file = h5py.File(path, "a")
+        try:
+            self.file = h5py.File(path, "a")
+        except OSError as err:
+            raise DatasetError(
+                f"{path}: cannot resume, not a readable HDF5 file (truncated or corrupt?); "
+                "use a new --out or --force"
+            ) from err
         if fresh:
             for name, (shape, dtype) in fields.items():
                 image = len(shape) >= 2
@@ -50,9 +56,17 @@ class EpisodeWriter:
             a["config_hash"] = config_hash
             a["episodes"], a["frames"] = 0, 0
         else:
-            if self.file.attrs.get("config_hash") != config_hash:
+            found = self.file.attrs.get("config_hash")
+            if found is not None and found != config_hash:
                 self.file.close()
                 raise DatasetError(f"{path}: recorded with a different config; use a new --out or --force")
+            bad = [n for n, (shape, dtype) in fields.items() if not _matches(self.file.get(n), shape, dtype)]
+            if found is None or bad or "frames" not in self.file.attrs:
+                self.file.close()
+                raise DatasetError(
+                    f"{path}: cannot resume, not a compass dataset of this kind"
+                    f"{f' (field {bad[0]!r} missing or of another shape)' if bad else ''}; use a new --out or --force"
+                )
             frames = int(self.file.attrs["frames"])
             for name in self.fields:
                 if self.file[name].shape[0] != frames:
@@ -78,6 +92,11 @@ class EpisodeWriter:
     def close(self) -> None:
         """Close the file."""
         self.file.close()
+
+
+def _matches(ds: Any, shape: tuple[int, ...], dtype: type) -> bool:
+    """Whether ``ds`` is an HDF5 dataset of rows of ``shape`` and ``dtype``."""
+    return isinstance(ds, h5py.Dataset) and ds.shape[1:] == shape and ds.dtype == np.dtype(dtype)
 
 
 def read_validated(

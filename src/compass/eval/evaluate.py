@@ -43,6 +43,11 @@ class Policy(Protocol):
         ...
 
 
+def cell_label(embodiment: str, scene: str) -> str:
+    """The progress label of an evaluation cell: ``eval h1/office``, file names for paths."""
+    return f"eval {Path(embodiment).stem}/{Path(scene).name}"
+
+
 def _takes_ids(policy: Policy) -> bool:
     return "ids" in inspect.signature(policy.act).parameters
 
@@ -152,7 +157,7 @@ def evaluate_scene(
     records: list[dict[str, Any]] = []
     obs, _ = env.reset()
     policy.reset(torch.ones(n, dtype=torch.bool))
-    bar = progress_bar(show=show_progress, total=trials, desc=f"eval {embodiment}/{scene}", leave=False)
+    bar = progress_bar(show=show_progress, total=trials, desc=cell_label(embodiment, scene), leave=False)
     while counting.any():
         view = PolicyView(obs)
         with torch.no_grad():

@@ -151,6 +151,9 @@ class Navigator:
     memory no longer matches the scene): it returns a stop and resets the recurrent state.
     ``clock`` (e.g. ``time.monotonic``, same clock as the stamps) with ``max_age_s`` also
     rejects inputs older than that. ``goal_tolerance`` (m), if set, stops the robot inside it.
+    A stamp more than ``max_jump_s`` after the previous step (a glitch, e.g. nanoseconds sent
+    as seconds) is refused and does not become the reference, so the next good stamp runs; a
+    second stamp that follows the jumped one within ``max_gap_s`` confirms a real pause.
 
     The route the model sees is the straight line to the goal, or, after ``set_route``, a
     global planner's path cut into robot-frame segments exactly as the simulator does
@@ -167,6 +170,7 @@ class Navigator:
         clock: Callable[[], float] | None = None,
         max_age_s: float = 0.5,
         goal_tolerance: float | None = None,
+        max_jump_s: float = 60.0,
     ):
         import onnxruntime as ort
 
@@ -199,6 +203,7 @@ class Navigator:
         self.high = lim.as_array()
         self.speed_bound = float(2.0 * np.abs(np.concatenate([self.low, self.high])).max() + 0.5)
         self.max_gap_s, self.max_age_s = float(max_gap_s), float(max_age_s)
+        self.max_jump_s = float(max_jump_s)
         self.clock = clock
         self.goal_tolerance = goal_tolerance
         self.input_names = {i.name for i in self.session.get_inputs()}
@@ -217,6 +222,8 @@ class Navigator:
         self.z = np.zeros((1, self.info.stoch_dim), dtype=np.float32)
         self.prev_action = np.zeros((1, 3), dtype=np.float32)
         self.last_stamp: float | None = None
+        self._jumped: float | None = None
+        """A refused stamp far ahead of ``last_stamp``, kept to confirm a real pause."""
 
     def set_goal(self, pose: Any) -> None:
         """New goal (x m, y m, yaw rad) in the robot pose's frame; resets the recurrent state.
@@ -304,6 +311,14 @@ class Navigator:
             return None, "stamp: NaN or Inf"
         if self.last_stamp is not None and t <= self.last_stamp:
             return None, f"stamp: {t:.3f} s is not after the previous step's {self.last_stamp:.3f} s"
+        if self.last_stamp is not None and t - self.last_stamp > self.max_jump_s:
+            jumped, self._jumped = self._jumped, t
+            if jumped is None or not 0.0 < t - jumped <= self.max_gap_s:
+                return None, (
+                    f"stamp: {t:.3f} s is {t - self.last_stamp:.3g} s after the previous step's "
+                    f"(more than max_jump_s {self.max_jump_s:g} s; seconds expected): refused"
+                )
+            self._jumped = None  # two stamps agree: the time really moved on
         if self.clock is not None:
             age = float(self.clock()) - t
             if age > self.max_age_s:
@@ -363,6 +378,7 @@ class Navigator:
             self.reset()
             return self._stop(Status.MODEL_ERROR, "model output is not finite; state reset")
         self.h, self.z, self.last_stamp = h, z, t
+        self._jumped = None
         command = np.clip(action[0], self.low, self.high).astype(np.float32)
         if self.goal_tolerance is not None and distance < self.goal_tolerance:
             return self._stop(Status.GOAL_REACHED, f"goal reached ({distance:.2f} m)")

@@ -20,6 +20,13 @@ import numpy as np
 
 from compass.config import ConfigError, from_dict, load_yaml
 
+MAX_FOOTPRINT = 5.0
+"""Largest footprint radius / length / width and camera offset, metres."""
+MAX_SPEED = 10.0
+"""Largest velocity limit, m/s."""
+MAX_YAW_RATE = 2 * math.pi
+"""Largest yaw-rate limit, rad/s."""
+
 
 @dataclass(frozen=True)
 class Footprint:
@@ -38,6 +45,10 @@ class Footprint:
             raise ValueError("footprint.radius must be > 0 for a circle")
         if self.shape == "box" and (self.length <= 0 or self.width <= 0):
             raise ValueError("footprint.length and footprint.width must be > 0 for a box")
+        if min(self.radius, self.length, self.width) < 0:
+            raise ValueError("footprint: radius, length and width must be >= 0")
+        if max(self.radius, self.length, self.width) > MAX_FOOTPRINT:
+            raise ValueError(f"footprint: radius, length and width must be <= {MAX_FOOTPRINT} m")
 
     @property
     def inscribed_radius(self) -> float:
@@ -75,6 +86,12 @@ class CameraMount:
     pitch_deg: float = 0.0
     """Downward pitch in degrees (positive looks down)."""
 
+    def __post_init__(self) -> None:
+        if abs(self.forward) > MAX_FOOTPRINT:
+            raise ValueError(f"camera.forward must be within +-{MAX_FOOTPRINT} m of the base centre")
+        if not -90.0 <= self.pitch_deg <= 90.0:
+            raise ValueError(f"camera.pitch_deg must be in [-90, 90], got {self.pitch_deg}")
+
 
 @dataclass(frozen=True)
 class VelocityLimits:
@@ -88,6 +105,8 @@ class VelocityLimits:
     def __post_init__(self) -> None:
         if self.vx_max <= 0 or self.vy_max < 0 or self.wz_max <= 0 or self.vx_min > 0:
             raise ValueError("limits: need vx_max > 0, vy_max >= 0, wz_max > 0, vx_min <= 0")
+        if max(self.vx_max, self.vy_max, -self.vx_min) > MAX_SPEED or self.wz_max > MAX_YAW_RATE:
+            raise ValueError(f"limits: speeds must be <= {MAX_SPEED} m/s and wz_max <= {MAX_YAW_RATE} rad/s")
 
     def as_array(self) -> np.ndarray:
         """Upper limits (3,) for (vx, vy, wz)."""
@@ -136,6 +155,17 @@ class LocomotionParams:
             raise ValueError("locomotion: lag_tau, command_delay_steps, tracking_noise must be >= 0")
         if self.accel_limit <= 0 or self.ang_accel_limit <= 0:
             raise ValueError("locomotion: acceleration limits must be > 0")
+        if self.lag_tau > 5.0 or self.command_delay_steps > 50 or self.tracking_noise > 1.0:
+            raise ValueError(
+                "locomotion: need lag_tau <= 5 s, command_delay_steps <= 50, tracking_noise <= 1"
+            )
+        amplitudes = (self.gait_frequency, self.bob_amplitude, self.sway_amplitude, self.yaw_wobble)
+        if min(amplitudes) < 0 or self.gait_frequency > 10.0 or max(amplitudes[1:]) > 1.0:
+            raise ValueError(
+                "locomotion: gait_frequency must be in [0, 10] Hz and bob, sway, yaw_wobble in [0, 1]"
+            )
+        if min(self.max_brake_decel, self.max_lateral_accel, self.max_centripetal) <= 0:
+            raise ValueError("locomotion: fall thresholds must be > 0 (.inf: never)")
 
 
 @dataclass(frozen=True)

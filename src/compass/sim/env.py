@@ -118,6 +118,10 @@ class SimCfg:
     occupancy_resolution: float = DEFAULT_RESOLUTION
     ray_backend: str = "embree"
     ray_threads: int | None = None
+    falls: bool = True
+    """False: no robot falls, whatever its gait's limits (a curriculum aid: under a fresh
+    policy's random commands, e.g. Stable-Baselines3's initial N(0, 1) actions, a legged robot
+    otherwise falls within a few steps and every episode is a fall)."""
     render: bool = True
     """Set False to skip the camera (e.g. a teacher that needs no images)."""
     final_observation: bool = True
@@ -164,6 +168,13 @@ class SceneInstance:
     def traversable(self) -> np.ndarray:
         """(H, W) bool: cells where the robot's centre may go (``components > 0``)."""
         return self.components > 0
+
+    def free_span(self) -> float:
+        """Diagonal (m) of the box round the cells a start or goal may use (0: none)."""
+        if self.valid_cells.size == 0:
+            return 0.0
+        rows, cols = np.divmod(self.valid_cells, self.omap.shape[1])
+        return float(np.hypot(np.ptp(rows), np.ptp(cols)) * self.omap.resolution)
 
     def line_blocked(self, start: np.ndarray, goal: np.ndarray) -> bool:
         """Whether the straight line start->goal leaves the robot's traversable cells."""
@@ -247,6 +258,13 @@ class NavVecEnv:
                 raise ConfigError(
                     f"scene instance {i} of '{self.cfg.scene}' has no free space for {self.embodiment.name}"
                 )
+            span = inst.free_span()
+            if span < self.cfg.goal_min_distance:
+                raise ConfigError(
+                    f"scene '{self.cfg.scene}' is too small for a {self.cfg.goal_min_distance:g}-"
+                    f"{self.cfg.goal_max_distance:g} m task for {self.embodiment.name}: its free space "
+                    f"({self.cfg.clearance:g} m from obstacles) spans {span:.1f} m"
+                )
         if self.engine is not None:
             self.engine.close()
         self.world = build_world(scenes)
@@ -306,7 +324,11 @@ class NavVecEnv:
                     bearing = np.arctan2(goal[1] - start[1], goal[0] - start[0])
                     yaw = bearing + yaws[0] / np.pi * cfg.start_heading_spread
                 return np.array([*start, yaw]), np.array([*goal, yaws[1]])
-        raise RuntimeError(f"could not sample a reachable task in instance {inst_id} of '{cfg.scene}'")
+        raise ConfigError(
+            f"scene '{cfg.scene}' (instance {inst_id}): found no start with a reachable goal "
+            f"{cfg.goal_min_distance:g}-{cfg.goal_max_distance:g} m away in 50 tries; its free "
+            f"space is too small or too split for {self.embodiment.name}"
+        )
 
     def _reset_envs(self, env_ids: torch.Tensor) -> None:
         if env_ids.numel() == 0:
@@ -455,6 +477,8 @@ class NavVecEnv:
         actions = self._validate_actions(actions)
         cfg = self.cfg
         velocity, fell = self.loco.step(actions)
+        if not self.cfg.falls:
+            fell = torch.zeros_like(fell)
         collided = torch.zeros(self.num_envs, dtype=torch.bool)
         pose = self.pose
         sub_dt = cfg.dt / cfg.substeps

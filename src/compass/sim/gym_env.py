@@ -115,7 +115,7 @@ def make_sim_cfg(
     )
 
 
-def _to_numpy(obs: dict[str, torch.Tensor], keys: tuple[str, ...], env: int | None = None) -> Obs:
+def obs_to_numpy(obs: dict[str, torch.Tensor], keys: tuple[str, ...], env: int | None = None) -> Obs:
     """Numpy copies of ``obs[keys]``, of all envs or of row ``env``; the mask as int8."""
     out = {}
     for k in keys:
@@ -124,7 +124,7 @@ def _to_numpy(obs: dict[str, torch.Tensor], keys: tuple[str, ...], env: int | No
     return out
 
 
-def _as_actions(actions: object, shape: tuple[int, ...]) -> np.ndarray:
+def as_actions(actions: object, shape: tuple[int, ...]) -> np.ndarray:
     """``actions`` as a float32 array of ``shape``, or a ValueError naming them."""
     try:
         a = np.asarray(actions, dtype=np.float32)
@@ -179,22 +179,23 @@ class NavGymEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             obs, self._next_obs = self._next_obs, None
             return obs, {}
         self._next_obs = None
-        return _to_numpy(self.sim.reset(seed)[0], self._keys, 0), {}
+        return obs_to_numpy(self.sim.reset(seed)[0], self._keys, 0), {}
 
     def step(self, action: np.ndarray) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
         """Apply one (vx, vy, wz) command; after an episode's end, obs is the next first one."""
-        obs, rewards, term, trunc, infos = self.sim.step(_as_actions(action, (3,))[None])
+        obs, rewards, term, trunc, infos = self.sim.step(as_actions(action, (3,))[None])
         terminated, truncated = bool(term[0]), bool(trunc[0])
         info: dict[str, Any] = {k: bool(infos[k][0]) for k in FLAG_KEYS}
+        info["is_success"] = info["success"]  # the key Stable-Baselines3 and others read
         info["reward_terms"] = {k: float(v[0]) for k, v in infos["reward_terms"].items()}
-        out = _to_numpy(obs, self._keys, 0)
+        out = obs_to_numpy(obs, self._keys, 0)
         self._next_obs = None
         if terminated or truncated:
             episode = infos["episode"]
             info["episode"] = {k: v[0].item() for k, v in episode.items() if k != "env_ids"}
             info["final_pose"] = infos["final_pose"][0].numpy()
             self._next_obs = out
-            out = _to_numpy(infos["final_obs"], self._keys, 0)
+            out = obs_to_numpy(infos["final_obs"], self._keys, 0)
         return out, float(rewards[0]), terminated, truncated, info
 
     def close(self) -> None:
@@ -212,6 +213,7 @@ def _scatter(values: np.ndarray, ids: np.ndarray, n: int) -> np.ndarray:
 def vector_infos(infos: dict[str, Any], n: int, keys: tuple[str, ...]) -> dict[str, Any]:
     """``NavVecEnv.step`` infos in Gymnasium's vector layout (N-long arrays, ``_key`` masks)."""
     out: dict[str, Any] = {k: infos[k].numpy().copy() for k in FLAG_KEYS}
+    out["is_success"] = out["success"].copy()  # the key Stable-Baselines3 and others read
     out["reward_terms"] = {k: v.numpy().copy() for k, v in infos["reward_terms"].items()}
     if "episode" in infos:
         ids = infos["episode"]["env_ids"].numpy()
@@ -220,7 +222,7 @@ def vector_infos(infos: dict[str, Any], n: int, keys: tuple[str, ...]) -> dict[s
         out["_episode"] = _scatter(np.ones(len(ids), bool), ids, n)
         out["final_pose"] = _scatter(infos["final_pose"].numpy(), ids, n)
         out["_final_pose"] = out["_episode"].copy()
-        final = _to_numpy(infos["final_obs"], keys)
+        final = obs_to_numpy(infos["final_obs"], keys)
         out["final_obs"] = {k: _scatter(v, ids, n) for k, v in final.items()}
         out["_final_obs"] = out["_episode"].copy()
     return out
@@ -265,13 +267,13 @@ class NavGymVectorEnv(VectorEnv[Obs, np.ndarray, np.ndarray]):
         """Reset every env (one int seed reseeds all of them, scenes included)."""
         _check_options(options)
         super().reset(seed=seed)
-        return _to_numpy(self.sim.reset(seed)[0], self._keys), {}
+        return obs_to_numpy(self.sim.reset(seed)[0], self._keys), {}
 
     def step(self, actions: np.ndarray) -> tuple[Obs, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Apply (N, 3) commands; finished envs are reset in the same step."""
-        obs, rewards, term, trunc, infos = self.sim.step(_as_actions(actions, (self.num_envs, 3)))
+        obs, rewards, term, trunc, infos = self.sim.step(as_actions(actions, (self.num_envs, 3)))
         return (
-            _to_numpy(obs, self._keys),
+            obs_to_numpy(obs, self._keys),
             rewards.numpy().copy(),
             term.numpy().copy(),
             trunc.numpy().copy(),

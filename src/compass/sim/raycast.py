@@ -9,7 +9,6 @@ has to implement ``RayEngine.cast`` and register itself in ``RAY_BACKENDS``.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ import numpy as np
 
 from compass.config import ConfigError
 from compass.sim.scenes import Scene
+from compass.threads import pool_threads
 
 TRIANGLES_PER_BOX = 12
 
@@ -128,7 +128,7 @@ class EmbreeRayEngine:
 
         self._scene = rtcore_scene.EmbreeScene()
         self._mesh = mesh_construction.TriangleMesh(self._scene, np.ascontiguousarray(world.triangles))
-        self.num_threads = num_threads or min(os.cpu_count() or 1, 8)
+        self.num_threads = num_threads or min(pool_threads(), 8)
         self._pool = ThreadPoolExecutor(self.num_threads) if self.num_threads > 1 else None
 
     def _cast_chunk(self, origins: np.ndarray, directions: np.ndarray, max_distance: float) -> dict:

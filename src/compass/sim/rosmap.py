@@ -18,7 +18,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from compass.config import ConfigError, load_yaml
-from compass.sim.scenes import Scene, SceneBuilder
+from compass.sim.scenes import Scene, SceneBuilder, check_scene_size
 from compass.sim.semantics import SemanticClass
 
 _MODES = ("trinary", "scale", "raw")
@@ -171,6 +171,7 @@ def load_ros_map(path: str | Path, height: float = 2.0) -> Scene:
         raise ConfigError(f"{where}.image: map {path.parent / image} has no free cells")
 
     h, w = free.shape
+    check_scene_size((ox, oy, ox + w * res, oy + h * res), f"{where} ({w} x {h} cells of {res:g} m)")
     b = SceneBuilder((ox, oy, ox + w * res, oy + h * res), np.random.default_rng(0))
     for r0, r1, c0, c1 in _rectangles(~free):
         x0, x1 = ox + c0 * res, ox + c1 * res

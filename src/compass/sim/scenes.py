@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -531,6 +531,21 @@ MOVABLE_CLASSES = (C.LOW_OBSTACLE, C.PERSON_CART)
 """Classes whose boxes in a scene file are movable objects (maps may miss them)."""
 
 
+MAX_SCENE_SIDE = 200.0
+"""Largest scene side, metres. At the simulator's 5 cm cells a 200 m side is 4,000 cells, and
+each scene instance keeps several grids of it per robot (about 0.2 GB at 200 x 200 m)."""
+
+
+def check_scene_size(bounds: Sequence[float], where: str) -> None:
+    """Refuse, in one line, a scene too large for the simulator's grids."""
+    w, h = bounds[2] - bounds[0], bounds[3] - bounds[1]
+    if max(w, h) > MAX_SCENE_SIDE:
+        raise ConfigError(
+            f"{where}: the scene is {w:g} x {h:g} m; the simulator takes scenes up to "
+            f"{MAX_SCENE_SIDE:g} m a side (5 cm occupancy cells); crop or split the map"
+        )
+
+
 def scene_from_dict(data: object, where: str) -> Scene:
     """Build a scene from ``{name, bounds: [xmin, ymin, xmax, ymax], boxes: [...]}``.
 
@@ -546,6 +561,7 @@ def scene_from_dict(data: object, where: str) -> Scene:
     bounds = _floats(data.get("bounds"), 4, f"{where}.bounds")
     if bounds[2] <= bounds[0] or bounds[3] <= bounds[1]:
         raise ConfigError(f"{where}.bounds: need xmin < xmax and ymin < ymax")
+    check_scene_size(bounds, f"{where}.bounds")
     boxes = data.get("boxes")
     if not isinstance(boxes, list):
         raise ConfigError(f"{where}.boxes: expected a list of boxes")

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from torch import nn
 
@@ -145,6 +146,10 @@ def load_checkpoint(
         if optimizer is not None:
             tensors = load_file(str(ckpt / "optimizer.safetensors"))
             optimizer.load_state_dict(_unflatten_optimizer(tensors, meta["optimizer"]))
+    except SafetensorError as err:
+        raise CheckpointError(
+            f"{ckpt}: a weights file is truncated or corrupt ({str(err).splitlines()[0]})"
+        ) from err
     except (OSError, RuntimeError, KeyError) as err:
         raise CheckpointError(f"{ckpt}: cannot load checkpoint ({str(err).splitlines()[0]})") from err
     if restore_rng and "torch_rng" in extra:

@@ -189,12 +189,12 @@ def train_il(
 ) -> Path:
     """Train (or resume) a base policy; returns the run folder. Stops at ``cfg.steps``."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     arrays, attrs = load_demos(data_path, IL_FIELDS)
     h, w = arrays["rgb"].shape[1:3]
     if (h, w) != (cfg.model.image_height, cfg.model.image_width):
         raise ValueError(f"model image size {cfg.model.image_height}x{cfg.model.image_width} != data {h}x{w}")
+    out_dir.mkdir(parents=True, exist_ok=True)  # only once the data is known to be good
     train_ids, val_ids = split_episodes(arrays["episode"], cfg.val_fraction, cfg.seed)
     train_data = SequenceData(arrays, train_ids, cfg.seq_len)
     val_data = SequenceData(arrays, val_ids, cfg.seq_len)

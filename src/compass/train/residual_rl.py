@@ -180,12 +180,12 @@ def train_residual(
 ) -> Path:
     """Train (or resume) a specialist; returns the run folder."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     base_ckpt, _ = resolve_checkpoint(base_dir, "base", "train it with `compass train il`")
     base = load_base_policy(base_ckpt)
     camera = CameraCfg(base.cfg.image_height, base.cfg.image_width)
     env = ResidualNavEnv(cfg.sim_cfg(camera), base, residual=cfg.residual, depth=cfg.depth_critic)
+    out_dir.mkdir(parents=True, exist_ok=True)  # only once the base and the robot loaded
     actor, critic = build_models(env, base, cfg)
     alg = make_ppo(env, actor, critic, cfg)
     holder = ActorCritic(actor, critic)
