@@ -12,7 +12,7 @@ $(BIN)/compass: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[dev,sb3]'
+	$(BIN)/pip install --quiet -e '.[dev,sb3,ros]'
 	touch $(BIN)/compass
 
 pipeline: $(BIN)/compass

@@ -156,6 +156,33 @@ def cmd_sim_video(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sim_bag(args: argparse.Namespace) -> int:
+    """``compass sim bag``: what a robot would publish (camera, odometry, goal, route, cmd_vel) as .mcap."""
+    from compass.data.rosbag import TOPICS, record_sim_bag
+
+    if args.model is not None and not Path(args.model).is_file():
+        raise ValueError(f"--model: {args.model}: no such model file (export one with `compass export`)")
+    summary = record_sim_bag(args.out, args.embodiment, args.scene, args.steps, args.model, args.seed)
+    driver = f"{Path(args.model).name} through Navigator" if args.model else "the teacher"
+    print(
+        f"wrote {summary.path}: {summary.steps} steps, {summary.episodes} goals, driven by {driver} "
+        f"(topics: {', '.join(v for k, v in TOPICS.items() if k != 'status')})"
+    )
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``compass replay``: feed a bag through Navigator as the ROS 2 node would; cmd_vel to .mcap."""
+    from compass.data.rosbag import replay_bag
+
+    if not Path(args.model).is_file():
+        raise ValueError(f"--model: {args.model}: no such model file (export one with `compass export`)")
+    summary = replay_bag(args.bag, args.model, args.out, args.embodiment)
+    stops = ", ".join(f"{k} {v}" for k, v in sorted(summary.stops.items())) or "none"
+    print(f"wrote {summary.path}: {summary.steps} commands for {summary.episodes} goals; stops: {stops}")
+    return 0
+
+
 def cmd_pipeline(args: argparse.Namespace) -> int:
     """``compass pipeline``: run the stages of the workflow that exist, with checkpoints."""
     from compass.pipeline import run_pipeline
@@ -394,6 +421,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", required=True, type=_out_file(*VIDEO_SUFFIXES), help="output .mp4 or .gif path"
     )
     video.set_defaults(handler=cmd_sim_video)
+    bag = sim_commands.add_parser("bag", help="a ROS 2 bag (.mcap) of what the robot publishes")
+    bag.add_argument("--scene", default="office", help="scene family or scene file path")
+    bag.add_argument("--embodiment", default="h1", help="built-in robot name or robot YAML")
+    bag.add_argument("--seed", type=int, default=0, help="seed of scenes and tasks")
+    bag.add_argument("--model", default=None, help="an exported .onnx model drives (default: the teacher)")
+    bag.add_argument("--steps", type=_count(1), default=300, help="control steps (0.1 s each)")
+    bag.add_argument("--out", required=True, type=_out_file(".mcap"), help="output .mcap file")
+    bag.set_defaults(handler=cmd_sim_bag)
 
     pipeline = commands.add_parser("pipeline", help="run the COMPASS workflow with stage checkpoints")
     pipeline.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
@@ -519,6 +554,13 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", required=True, type=_out_file(".onnx"), help="output .onnx file")
     ex.add_argument("--opset", type=int, default=17)
     ex.set_defaults(handler=cmd_export)
+
+    replay = commands.add_parser("replay", help="feed a ROS 2 bag through Navigator; cmd_vel out")
+    replay.add_argument("--bag", required=True, help="a .mcap file or a rosbag2 folder")
+    replay.add_argument("--model", required=True, help="an exported .onnx model")
+    replay.add_argument("--embodiment", default=None, help="robot (default: the model's)")
+    replay.add_argument("--out", required=True, type=_out_file(".mcap"), help="output .mcap with /cmd_vel")
+    replay.set_defaults(handler=cmd_replay)
 
     play = commands.add_parser("play", help="drive the simulator through the ONNX runtime (Navigator)")
     play.add_argument("--model", required=True, help="an exported .onnx model")
