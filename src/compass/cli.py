@@ -13,7 +13,7 @@ import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import torch
 
@@ -225,7 +225,7 @@ def cmd_demos_record(args: argparse.Namespace) -> int:
     )
     if args.force and out.exists():
         out.unlink()
-    bars = []  # drawn at the first progress report, after the file was checked
+    bars: list[Any] = []  # drawn at the first progress report, after the file was checked
 
     def progress(done: int, total: int) -> None:
         if not bars:

@@ -51,7 +51,7 @@ def configure(threads: int | None = None) -> int:
         torch.set_num_interop_threads(1)  # the project runs no parallel torch graphs
     except RuntimeError:  # only settable before the first parallel work; already done
         pass
-    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(min(n, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     _configured = n
     return n
 

@@ -354,7 +354,7 @@ def read_commands(path: str | Path, topic: str = TOPICS["cmd"]) -> tuple[np.ndar
     with AnyReader([Path(path)], default_typestore=_typestore()) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
         for conn, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg: Any = reader.deserialize(raw, conn.msgtype)
             stamps.append(stamp_seconds(msg.header))
             cmds.append((msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z))
     return np.array(stamps), np.array(cmds, dtype=np.float64).reshape(-1, 3)
