@@ -330,4 +330,4 @@ def test_the_table_covers_every_kind_of_input():
         "view",
         "rl",
     } <= kinds
-    assert len(CASES) >= 40
+    assert len(CASES) >= 45
