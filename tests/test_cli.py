@@ -98,7 +98,7 @@ def test_bad_suffix_is_one_error_line(
 def test_bad_camera_size_is_one_error_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "view.png"
     assert main(["sim", "view", "--height", "2", "--out", str(out)]) == 2
-    assert "camera" in _only_error_line(capsys)
+    assert "--height" in _only_error_line(capsys)  # names the flag typed
     assert not out.exists()
 
 
