@@ -52,22 +52,13 @@ def _il(scale: float) -> float:
 
     from compass.models.world_model import BaseNavigator, WorldModelCfg
     from compass.train.il import ILCfg, sequence_losses
+    from il_throughput import random_batch  # benchmarks/, next to this script
 
     cfg, mc = ILCfg(), WorldModelCfg()
     torch.manual_seed(0)
     model = BaseNavigator(mc)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    b, t, h, w = cfg.batch_size, cfg.seq_len, mc.image_height, mc.image_width
-    batch = {
-        "rgb": torch.randint(0, 255, (b, t, h, w, 3), dtype=torch.uint8),
-        "semantics": torch.randint(0, 8, (b, t, h, w), dtype=torch.uint8),
-        "speed": torch.randn(b, t, 3),
-        "route": torch.randn(b, t, 10, 4),
-        "route_mask": torch.ones(b, t, 10, dtype=torch.bool),
-        "prev_action": torch.randn(b, t, 3),
-        "action": torch.randn(b, t, 3),
-        "path": torch.randn(b, t, 5, 2),
-    }
+    batch = random_batch(cfg.batch_size, cfg.seq_len, mc)
     steps = max(4, int(30 * scale))
     for i in range(steps + 2):
         if i == 2:

@@ -21,6 +21,21 @@ from compass.models.world_model import BaseNavigator, WorldModelCfg
 from compass.train.il import ILCfg, sequence_losses
 
 
+def random_batch(b: int, t: int, mc: WorldModelCfg) -> dict[str, torch.Tensor]:
+    """A random (B, T) training batch of the IL fields, at the model's image size."""
+    h, w = mc.image_height, mc.image_width
+    return {
+        "rgb": torch.randint(0, 255, (b, t, h, w, 3), dtype=torch.uint8),
+        "semantics": torch.randint(0, 8, (b, t, h, w), dtype=torch.uint8),
+        "speed": torch.randn(b, t, 3),
+        "route": torch.randn(b, t, 10, 4),
+        "route_mask": torch.ones(b, t, 10, dtype=torch.bool),
+        "prev_action": torch.randn(b, t, 3),
+        "action": torch.randn(b, t, 3),
+        "path": torch.randn(b, t, 5, 2),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20)
@@ -33,17 +48,8 @@ def main() -> None:
     torch.manual_seed(0)
     model = BaseNavigator(mc)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    b, t, h, w = args.batch, args.seq, mc.image_height, mc.image_width
-    batch = {
-        "rgb": torch.randint(0, 255, (b, t, h, w, 3), dtype=torch.uint8),
-        "semantics": torch.randint(0, 8, (b, t, h, w), dtype=torch.uint8),
-        "speed": torch.randn(b, t, 3),
-        "route": torch.randn(b, t, 10, 4),
-        "route_mask": torch.ones(b, t, 10, dtype=torch.bool),
-        "prev_action": torch.randn(b, t, 3),
-        "action": torch.randn(b, t, 3),
-        "path": torch.randn(b, t, 5, 2),
-    }
+    b, t = args.batch, args.seq
+    batch = random_batch(b, t, mc)
     for i in range(args.steps + 3):
         if i == 3:
             t0 = time.perf_counter()
