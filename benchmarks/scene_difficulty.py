@@ -10,7 +10,7 @@ Two numbers per (family, robot), over sampled start/goal pairs:
 
 Prints one JSON object per (family, robot).
 
-    python benchmarks/scene_difficulty.py [--tasks 1000] [--pool 8] [--mismatch 0.5]
+    python benchmarks/scene_difficulty.py [--tasks 1000] [--pool 8] [--mismatch 0.5] [--blocked-share 0.5]
 """
 
 from __future__ import annotations
@@ -23,7 +23,13 @@ from compass.sim.scenes import EVAL_FAMILIES
 
 
 def blocked_fractions(
-    family: str, embodiment: str, tasks: int, pool: int, seed: int, mismatch: float | None
+    family: str,
+    embodiment: str,
+    tasks: int,
+    pool: int,
+    seed: int,
+    mismatch: float | None,
+    blocked_share: float | None = None,
 ) -> dict[str, float]:
     """Shares of ``tasks`` sampled tasks whose planned / straight route is blocked."""
     n = 100
@@ -36,6 +42,7 @@ def blocked_fractions(
         seed=seed,
         route="planned",
         map_mismatch=mismatch,
+        blocked_share=blocked_share,
     )
     env = NavVecEnv(cfg)
     rounds = max(1, tasks // n)
@@ -58,12 +65,20 @@ def main() -> None:
     parser.add_argument("--pool", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--mismatch", type=float, default=None, help="map mismatch (default: per family)")
+    parser.add_argument(
+        "--blocked-share",
+        type=float,
+        default=None,
+        help="draw tasks as training does (SimCfg.blocked_share, e.g. 0.5; default: as they come)",
+    )
     parser.add_argument("--families", default=",".join((*EVAL_FAMILIES, "hospital")))
     parser.add_argument("--embodiments", default="carter,h1,g1,spot,digit")
     args = parser.parse_args()
     for family in args.families.split(","):
         for emb in args.embodiments.split(","):
-            fr = blocked_fractions(family, emb, args.tasks, args.pool, args.seed, args.mismatch)
+            fr = blocked_fractions(
+                family, emb, args.tasks, args.pool, args.seed, args.mismatch, args.blocked_share
+            )
             print(json.dumps({"scene": family, "embodiment": emb, "tasks": args.tasks, **fr}), flush=True)
 
 

@@ -195,6 +195,7 @@ def record_sim_bag(
     from compass.eval.policies import TeacherPolicy
     from compass.sim.camera import CameraCfg
     from compass.sim.env import NavVecEnv, SimCfg
+    from compass.sim.locomotion import integrate_pose
 
     out = Path(out)
     camera = CameraCfg(*model_camera(model)) if model is not None else CameraCfg()
@@ -228,10 +229,7 @@ def record_sim_bag(
             vx, vy, wz = (float(v) for v in command[0])
             bag.write("cmd", t, msgs.twist_stamped(t, (vx, vy, 0.0), (0.0, 0.0, wz)))
             # odometry runs at twice the camera's rate: half a step later, extrapolated
-            yaw = pose[2] + 0.5 * dt * speed[2]
-            ahead = pose + 0.5 * dt * np.array([speed[0] * np.cos(pose[2]) - speed[1] * np.sin(pose[2]),
-                                                speed[0] * np.sin(pose[2]) + speed[1] * np.cos(pose[2]), 0.0])  # fmt: skip
-            ahead[2] = yaw
+            ahead = integrate_pose(env.pose[:1], obs["speed"][:1], 0.5 * dt)[0].numpy()
             bag.write("odom", t + 0.5 * dt, msgs.odometry(t + 0.5 * dt, ahead, speed))
             obs, _, term, trunc, _ = env.step(command)
             done = term | trunc

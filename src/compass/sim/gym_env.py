@@ -115,6 +115,22 @@ def make_sim_cfg(
     )
 
 
+def make_sim(
+    sim_cfg: SimCfg | None,
+    num_envs: int | None,
+    embodiment: str | None,
+    scene: str | None,
+    camera_height: int | None,
+    camera_width: int | None,
+    seed: int | None,
+    privileged: bool,
+) -> tuple[NavVecEnv, spaces.Dict, spaces.Box]:
+    """The simulator of an adapter (``make_sim_cfg``'s arguments) with one env's spaces."""
+    cfg = make_sim_cfg(sim_cfg, num_envs, embodiment, scene, camera_height, camera_width, seed)
+    sim = NavVecEnv(cfg)
+    return sim, observation_space(cfg, sim.embodiment, privileged), action_space(sim.embodiment)
+
+
 def obs_to_numpy(obs: dict[str, torch.Tensor], keys: tuple[str, ...], env: int | None = None) -> Obs:
     """Numpy copies of ``obs[keys]``, of all envs or of row ``env``; the mask as int8."""
     out = {}
@@ -159,12 +175,11 @@ class NavGymEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         seed: int | None = None,
         sim_cfg: SimCfg | None = None,
     ):
-        cfg = make_sim_cfg(sim_cfg, 1, embodiment, scene, camera_height, camera_width, seed)
-        self.sim = NavVecEnv(cfg)
+        self.sim, obs_space, self.action_space = make_sim(
+            sim_cfg, 1, embodiment, scene, camera_height, camera_width, seed, privileged
+        )
         self.privileged = privileged
-        obs_space = observation_space(cfg, self.sim.embodiment, privileged)
         self.observation_space = obs_space
-        self.action_space = action_space(self.sim.embodiment)
         self._keys = tuple(obs_space.spaces)
         self._next_obs: Obs | None = None
         """First observation of the episode ``NavVecEnv`` started when the last one ended."""
@@ -250,13 +265,12 @@ class NavGymVectorEnv(VectorEnv[Obs, np.ndarray, np.ndarray]):
         seed: int | None = None,
         sim_cfg: SimCfg | None = None,
     ):
-        cfg = make_sim_cfg(sim_cfg, num_envs, embodiment, scene, camera_height, camera_width, seed)
-        self.sim = NavVecEnv(cfg)
-        self.num_envs = cfg.num_envs
+        self.sim, obs_space, self.single_action_space = make_sim(
+            sim_cfg, num_envs, embodiment, scene, camera_height, camera_width, seed, privileged
+        )
+        self.num_envs = self.sim.num_envs
         self.privileged = privileged
-        obs_space = observation_space(cfg, self.sim.embodiment, privileged)
         self.single_observation_space = obs_space
-        self.single_action_space = action_space(self.sim.embodiment)
         self.observation_space = batch_space(obs_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._keys = tuple(obs_space.spaces)

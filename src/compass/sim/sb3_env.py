@@ -28,15 +28,8 @@ import gymnasium
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from compass.sim.env import NavVecEnv, SimCfg
-from compass.sim.gym_env import (
-    FLAG_KEYS,
-    action_space,
-    as_actions,
-    make_sim_cfg,
-    obs_to_numpy,
-    observation_space,
-)
+from compass.sim.env import SimCfg
+from compass.sim.gym_env import FLAG_KEYS, as_actions, make_sim, obs_to_numpy
 
 
 class NavSB3VecEnv(VecEnv):
@@ -58,12 +51,12 @@ class NavSB3VecEnv(VecEnv):
         seed: int | None = None,
         sim_cfg: SimCfg | None = None,
     ):
-        cfg = make_sim_cfg(sim_cfg, num_envs, embodiment, scene, camera_height, camera_width, seed)
-        self.sim = NavVecEnv(cfg)
-        obs_space = observation_space(cfg, self.sim.embodiment, privileged)
+        self.sim, obs_space, act_space = make_sim(
+            sim_cfg, num_envs, embodiment, scene, camera_height, camera_width, seed, privileged
+        )
         self._keys = tuple(obs_space.spaces)
         self._actions: np.ndarray | None = None
-        super().__init__(cfg.num_envs, obs_space, action_space(self.sim.embodiment))
+        super().__init__(self.sim.num_envs, obs_space, act_space)
 
     # ------------------------------------------------------------------ the VecEnv API
     def reset(self) -> VecEnvObs:
