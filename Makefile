@@ -1,10 +1,11 @@
 # Two entry points for a fresh machine:
-#   make pipeline   -> creates .venv and runs `compass pipeline` (default preset)
+#   make pipeline   -> creates .venv and runs `compass pipeline` (default preset, one Ray worker per CPU)
 #   make test       -> creates .venv and runs lint, type check and the test suite
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 PRESET ?= standard
+WORKERS ?= auto
 
 .PHONY: pipeline test lint typecheck bench clean
 
@@ -12,11 +13,11 @@ $(BIN)/compass: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[dev,sb3,ros]'
+	$(BIN)/pip install --quiet -e '.[dev,sb3,ros,ray]'
 	touch $(BIN)/compass
 
 pipeline: $(BIN)/compass
-	$(BIN)/compass pipeline --preset $(PRESET)
+	$(BIN)/compass pipeline --preset $(PRESET) --workers $(WORKERS)
 
 lint: $(BIN)/compass
 	$(BIN)/ruff check src tests benchmarks

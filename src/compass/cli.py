@@ -70,6 +70,40 @@ def _count(minimum: int) -> Callable[[str], int]:
     return parse
 
 
+def _worker_count(text: str) -> int | None:
+    """An argparse type for ``--workers``: ``auto`` (None: one per CPU) or an integer >= 1."""
+    if text.strip().lower() == "auto":
+        return None
+    return _count(1)(text)
+
+
+def _workers_of(args: argparse.Namespace) -> Any:
+    """The ``compass.jobs.Workers`` of ``--workers`` / ``--ray-address`` / ``--job-threads``."""
+    from compass.jobs import Workers
+
+    count = args.workers if args.workers is not None else threads.available_cpus()
+    return Workers(count, address=args.ray_address, threads=args.job_threads)
+
+
+def _add_worker_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--workers",
+        type=_worker_count,
+        default=1,
+        help="run each stage's independent jobs (specialists, evaluation cells, datasets) this many at a time "
+        "as Ray tasks; 'auto': one per CPU (default 1: in this process)",
+    )
+    parser.add_argument(
+        "--ray-address", default=None, help="an existing Ray cluster's address (default: start a local one)"
+    )
+    parser.add_argument(
+        "--job-threads",
+        type=_count(1),
+        default=None,
+        help="threads per job (default: this process's threads / --workers, at least 1)",
+    )
+
+
 def _nearest_existing(path: Path) -> Path:
     while not path.exists() and path != path.parent:
         path = path.parent
@@ -191,7 +225,13 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     cfg = get_preset(args.preset)
     if args.ablations:
         cfg = dataclasses.replace(cfg, ablations=True)
-    run_pipeline(cfg, Path(args.root) / cfg.name if args.root else Path("runs") / cfg.name, force=args.force)
+    root = Path(args.root) / cfg.name if args.root else Path("runs") / cfg.name
+    try:
+        run_pipeline(cfg, root, force=args.force, workers=_workers_of(args))
+    finally:
+        from compass.jobs import shutdown
+
+        shutdown()
     return 0
 
 
@@ -203,7 +243,12 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     cfg = get_preset(args.preset)
     if args.trials is not None:
         cfg = dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, trials=args.trials))
-    run_benchmark(cfg, args.runs or Path("runs") / cfg.name, args.out)
+    try:
+        run_benchmark(cfg, args.runs or Path("runs") / cfg.name, args.out, workers=_workers_of(args))
+    finally:
+        from compass.jobs import shutdown
+
+        shutdown()
     return 0
 
 
@@ -439,6 +484,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also run the paper's Table 2-3 ablations (standard: 28 min on 2 cores)",
     )
+    _add_worker_flags(pipeline)
 
     bench = commands.add_parser(
         "benchmark", help="evaluate base, specialists and generalists; Table 1 report"
@@ -447,6 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--runs", default=None, help="a pipeline run folder (default runs/<preset>)")
     bench.add_argument("--out", type=_out_dir, default="results", help="report folder")
     bench.add_argument("--trials", type=_count(1), default=None, help="override the preset's trials per cell")
+    _add_worker_flags(bench)
     bench.set_defaults(handler=cmd_benchmark)
     pipeline.set_defaults(handler=cmd_pipeline)
 

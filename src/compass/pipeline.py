@@ -19,17 +19,18 @@ from typing import Any
 
 from compass.config import ConfigError, save_yaml
 from compass.data.demos import load_demos, record_demos
-from compass.data.specialists import load_specialist_data, record_specialist
+from compass.data.specialists import SpecialistRecordCfg, load_specialist_data, record_specialist
 from compass.eval.benchmark import write_benchmark
-from compass.eval.evaluate import evaluate, format_table, write_trials_csv
+from compass.eval.evaluate import format_table, write_trials_csv
 from compass.eval.policies import policy_factory
+from compass.jobs import Job, Workers, resolve, run_jobs
 from compass.presets import PipelineCfg
 from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
 from compass.train.checkpoint import latest_checkpoint, read_meta
-from compass.train.distill import train_distill
+from compass.train.distill import DistillCfg, train_distill
 from compass.train.il import train_il
-from compass.train.residual_rl import train_residual
+from compass.train.residual_rl import ResidualPPOCfg, train_residual
 
 EMBEDDINGS = ("physical", "onehot")
 
@@ -39,7 +40,7 @@ class Stage:
     """A named pipeline stage: ``done(root)`` says whether it can be skipped."""
 
     name: str
-    run: Callable[[PipelineCfg, Path], None]
+    run: Callable[[PipelineCfg, Path, Workers], None]
     done: Callable[[PipelineCfg, Path], bool]
     outputs: Callable[[Path], list[Path]]
 
@@ -48,7 +49,7 @@ def _demos_path(root: Path) -> Path:
     return root / "demos.h5"
 
 
-def _run_demos(cfg: PipelineCfg, root: Path) -> None:
+def _run_demos(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     bar = progress_bar(total=cfg.record.episodes, desc="demos", unit="ep")
 
     def progress(done: int, total: int) -> None:
@@ -66,7 +67,7 @@ def _demos_done(cfg: PipelineCfg, root: Path) -> bool:
     return int(attrs["episodes"]) >= cfg.record.episodes
 
 
-def _run_il(cfg: PipelineCfg, root: Path) -> None:
+def _run_il(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     train_il(_demos_path(root), root / "il", cfg.il)
 
 
@@ -101,6 +102,100 @@ def cell_done(cfg: PipelineCfg, out: Path, scenes: list[str] | None = None) -> b
     return set(scenes or _eval_scenes(cfg)) <= have
 
 
+@dataclass(frozen=True)
+class Cell:
+    """One result file to fill: ``policy_dir`` on ``embodiment`` over ``scenes``.
+
+    ``route`` (None: the preset's task, ``EvalCfg.route``) and ``trials`` (None:
+    ``EvalCfg.trials_for`` each scene) set the task and budget.
+    """
+
+    policy_dir: Path
+    embodiment: str
+    out: Path
+    scenes: tuple[str, ...]
+    route: str | None = None
+    trials: int | None = None
+
+
+def eval_scene_job(
+    cfg: PipelineCfg, policy_dir: Path, embodiment: str, scene: str, route: str, trials: int
+) -> dict[str, Any]:
+    """One evaluation job: ``policy_dir`` on ``embodiment`` in ``scene``; its result and trials."""
+    from dataclasses import asdict
+
+    from compass.eval.evaluate import evaluate_scene
+
+    e = cfg.eval
+    name, factory = policy_factory(str(policy_dir))
+    result, records = evaluate_scene(
+        factory,
+        embodiment,
+        scene,
+        trials,
+        num_envs=e.num_envs,
+        seed=e.seed,
+        camera=CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width),
+        pool_size=e.pool_size,
+        episode_length=e.episode_length,
+        route=route,
+    )
+    return {"policy": name, "embodiment": embodiment, "result": asdict(result), "records": records}
+
+
+def _merge_scene(cell: Cell, part: dict[str, Any]) -> bool:
+    """Add one scene's result and trials to the cell's files; whether the cell is now complete."""
+    out = cell.out
+    old = json.loads(out.read_text()) if out.is_file() else {"results": []}
+    order = {s: i for i, s in enumerate(cell.scenes)}
+    scene = part["result"]["scene"]
+    results = [r for r in old["results"] if r["scene"] != scene] + [part["result"]]
+    results.sort(key=lambda r: order.get(r["scene"], len(order)))
+    csv_path = out.with_suffix(".csv")
+    records: list[dict[str, Any]] = []
+    if old["results"] and csv_path.is_file():
+        with csv_path.open(newline="") as f:
+            records = [r for r in csv.DictReader(f) if r["scene"] != scene]
+    records += part["records"]
+    records.sort(key=lambda r: order.get(r["scene"], len(order)))  # stable: trials keep their order
+    out.parent.mkdir(parents=True, exist_ok=True)
+    report = {"policy": part["policy"], "embodiment": part["embodiment"], "results": results}
+    tmp = out.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(report, indent=1))
+    tmp.replace(out)
+    write_trials_csv(records, csv_path)
+    complete = set(cell.scenes) <= {r["scene"] for r in results}
+    if complete:
+        print(format_table(report))
+    return complete
+
+
+def evaluate_cells(
+    cfg: PipelineCfg, cells: list[Cell], workers: Workers | None = None, stage: str = "eval"
+) -> None:
+    """Evaluate every (cell, scene) its result file does not have yet, one job per scene.
+
+    Each finished scene is merged into its cell's JSON and per-trial CSV at once, so a
+    killed run resumes at the next missing scene.
+    """
+    e = cfg.eval
+    jobs, owner = [], []
+    for cell in cells:
+        have = set()
+        if cell.out.is_file():
+            have = {r["scene"] for r in json.loads(cell.out.read_text()).get("results", [])}
+        for scene in cell.scenes:
+            if scene in have:
+                continue
+            route = cell.route or e.route
+            trials = cell.trials or e.trials_for(scene)
+            args = (cfg, cell.policy_dir, cell.embodiment, scene, route, trials)
+            jobs.append(Job(f"{cell.out.stem} {scene}", eval_scene_job, args))
+            owner.append(cell)
+    cell_of = {id(job): cell for job, cell in zip(jobs, owner, strict=True)}
+    run_jobs(jobs, workers, on_result=lambda job, part: _merge_scene(cell_of[id(job)], part), stage=stage)
+
+
 def evaluate_cell(
     cfg: PipelineCfg,
     policy_dir: Path,
@@ -110,54 +205,9 @@ def evaluate_cell(
     route: str | None = None,
     trials: int | None = None,
 ) -> None:
-    """Evaluate one (model, robot) row on the scenes its result file does not have yet.
-
-    ``route`` (default: the preset's task, ``EvalCfg.route``) and ``trials`` (default:
-    ``EvalCfg.trials_for`` each scene) set the task and budget.
-    """
-    scenes = scenes or _eval_scenes(cfg)
-    old = json.loads(out.read_text()) if out.is_file() else {"results": []}
-    have = {r["scene"] for r in old["results"]}
-    todo = [s for s in scenes if s not in have]
-    if not todo:
-        return
-    e = cfg.eval
-    name, factory = policy_factory(str(policy_dir))
-    camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
-    parts = [
-        evaluate(
-            factory,
-            name,
-            embodiment,
-            [scene],
-            trials or e.trials_for(scene),
-            num_envs=e.num_envs,
-            seed=e.seed,
-            camera=camera,
-            pool_size=e.pool_size,
-            episode_length=e.episode_length,
-            route=route or e.route,
-        )
-        for scene in todo
-    ]
-    report = {
-        **parts[-1],
-        "results": [r for p in parts for r in p["results"]],
-        "records": [r for p in parts for r in p["records"]],
-    }
-    print(format_table(report))
-    order = {s: i for i, s in enumerate(scenes)}
-    results = sorted([*old["results"], *report["results"]], key=lambda r: order.get(r["scene"], len(order)))
-    records = report.pop("records")
-    csv_path = out.with_suffix(".csv")
-    if have and csv_path.is_file():
-        with csv_path.open(newline="") as f:
-            records = [*csv.DictReader(f), *records]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({**report, "results": results}, indent=1))
-    tmp.replace(out)
-    write_trials_csv(records, csv_path)
+    """Evaluate one (model, robot) row on the scenes its result file does not have yet."""
+    cell = Cell(Path(policy_dir), embodiment, Path(out), tuple(scenes or _eval_scenes(cfg)), route, trials)
+    evaluate_cells(cfg, [cell])
 
 
 def _rows(cfg: PipelineCfg, root: Path, model: str) -> list[tuple[str, Path]]:
@@ -170,14 +220,22 @@ def _rows(cfg: PipelineCfg, root: Path, model: str) -> list[tuple[str, Path]]:
     return [(emb, root / f"generalist_{kind}") for emb in cfg.eval.embodiments]
 
 
-def _evaluate_all(cfg: PipelineCfg, root: Path, model: str) -> None:
+def _cells(cfg: PipelineCfg, root: Path, model: str) -> list[Cell]:
     """The default task on every family, then the paper's straight-route task on the main ones."""
-    scenes = list(cfg.eval.scenes)
+    cells = []
     for emb, policy_dir in _rows(cfg, root, model):
-        evaluate_cell(cfg, policy_dir, emb, _eval_path(root, model, emb))
+        cells.append(Cell(policy_dir, emb, _eval_path(root, model, emb), tuple(_eval_scenes(cfg))))
         if _straight_trials(cfg) > 0:
             out = _straight_path(root, model, emb)
-            evaluate_cell(cfg, policy_dir, emb, out, scenes, route="straight", trials=_straight_trials(cfg))
+            cells.append(
+                Cell(policy_dir, emb, out, tuple(cfg.eval.scenes), "straight", _straight_trials(cfg))
+            )
+    return cells
+
+
+def _evaluate_all(cfg: PipelineCfg, root: Path, models: list[str], workers: Workers, stage: str) -> None:
+    cells = [c for m in models for c in _cells(cfg, root, m)]
+    evaluate_cells(cfg, cells, workers, stage)
 
 
 def _all_done(cfg: PipelineCfg, root: Path, model: str) -> bool:
@@ -189,17 +247,25 @@ def _all_done(cfg: PipelineCfg, root: Path, model: str) -> bool:
     )
 
 
-def _run_eval_base(cfg: PipelineCfg, root: Path) -> None:
-    _evaluate_all(cfg, root, "base")
+def _run_eval_base(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    _evaluate_all(cfg, root, ["base"], workers, "eval_base")
 
 
 def _eval_base_done(cfg: PipelineCfg, root: Path) -> bool:
     return _all_done(cfg, root, "base")
 
 
-def _run_rl(cfg: PipelineCfg, root: Path) -> None:
-    for emb in cfg.rl_embodiments:
-        train_residual(root / "il", root / "rl" / emb, replace(cfg.rl, embodiment=emb))
+def rl_job(base_dir: Path, out_dir: Path, cfg: ResidualPPOCfg) -> None:
+    """One specialist (resumes from its checkpoints)."""
+    train_residual(base_dir, out_dir, cfg)
+
+
+def _run_rl(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    jobs = [
+        Job(f"rl {emb}", rl_job, (root / "il", root / "rl" / emb, replace(cfg.rl, embodiment=emb)))
+        for emb in cfg.rl_embodiments
+    ]
+    run_jobs(jobs, workers, stage="rl")
 
 
 def _rl_done(cfg: PipelineCfg, root: Path) -> bool:
@@ -210,17 +276,29 @@ def _rl_done(cfg: PipelineCfg, root: Path) -> bool:
     return True
 
 
-def _run_eval_specialists(cfg: PipelineCfg, root: Path) -> None:
-    _evaluate_all(cfg, root, "specialist")
+def _run_eval_specialists(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    _evaluate_all(cfg, root, ["specialist"], workers, "eval_specialists")
 
 
 def _eval_specialists_done(cfg: PipelineCfg, root: Path) -> bool:
     return _all_done(cfg, root, "specialist")
 
 
-def _run_record(cfg: PipelineCfg, root: Path) -> None:
-    for emb in cfg.rl_embodiments:
-        record_specialist(root / "rl" / emb, root / "data" / f"{emb}.h5", cfg.record_specialists)
+def record_job(run_dir: Path, out: Path, cfg: SpecialistRecordCfg) -> None:
+    """One specialist's distillation dataset (resumes a partly written file)."""
+    record_specialist(run_dir, out, cfg)
+
+
+def _run_record(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    jobs = [
+        Job(
+            f"record {emb}",
+            record_job,
+            (root / "rl" / emb, root / "data" / f"{emb}.h5", cfg.record_specialists),
+        )
+        for emb in cfg.rl_embodiments
+    ]
+    run_jobs(jobs, workers, stage="record")
 
 
 def _record_done(cfg: PipelineCfg, root: Path) -> bool:
@@ -234,19 +312,30 @@ def _record_done(cfg: PipelineCfg, root: Path) -> bool:
     return True
 
 
-def _run_distill(cfg: PipelineCfg, root: Path) -> None:
-    for kind in EMBEDDINGS:
-        if latest_checkpoint(root / f"generalist_{kind}") is None:
-            train_distill(root / "data", root / f"generalist_{kind}", replace(cfg.distill, embedding=kind))
+def distill_job(data_dir: Path, out_dir: Path, cfg: DistillCfg) -> None:
+    """One generalist, unless its folder already holds a checkpoint."""
+    if latest_checkpoint(out_dir) is None:
+        train_distill(data_dir, out_dir, cfg)
+
+
+def _run_distill(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    jobs = [
+        Job(
+            f"distill {kind}",
+            distill_job,
+            (root / "data", root / f"generalist_{kind}", replace(cfg.distill, embedding=kind)),
+        )
+        for kind in EMBEDDINGS
+    ]
+    run_jobs(jobs, workers, stage="distill")
 
 
 def _distill_done(cfg: PipelineCfg, root: Path) -> bool:
     return all(latest_checkpoint(root / f"generalist_{kind}") is not None for kind in EMBEDDINGS)
 
 
-def _run_eval_generalist(cfg: PipelineCfg, root: Path) -> None:
-    for kind in EMBEDDINGS:
-        _evaluate_all(cfg, root, f"generalist-{kind}")
+def _run_eval_generalist(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    _evaluate_all(cfg, root, [f"generalist-{kind}" for kind in EMBEDDINGS], workers, "eval_generalist")
 
 
 def _eval_generalist_done(cfg: PipelineCfg, root: Path) -> bool:
@@ -257,25 +346,30 @@ def _video_path(root: Path, model: str, embodiment: str) -> Path:
     return root / "benchmark" / "videos" / f"{model}_{embodiment}.mp4"
 
 
-def _run_videos(cfg: PipelineCfg, root: Path) -> None:
+def video_job(cfg: PipelineCfg, policy_dir: Path, embodiment: str, out: Path) -> None:
+    """One benchmark video: camera view + top-down map of ``policy_dir`` driving ``embodiment``."""
     from compass.eval.evaluate import closed_loop
     from compass.sim.env import NavVecEnv, SimCfg
     from compass.sim.viz import record_video
 
-    for model, emb in cfg.videos:
-        out = _video_path(root, model, emb)
-        if out.is_file():
-            continue
-        policy_dir = dict(_rows(cfg, root, model))[emb]
-        _, factory = policy_factory(str(policy_dir))
-        camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
-        sim = SimCfg(num_envs=1, embodiment=emb, scene=cfg.video_scene, seed=cfg.eval.seed, camera=camera)
-        env = NavVecEnv(sim)
-        try:
-            record_video(env, closed_loop(factory(env)), cfg.video_steps, out)
-        finally:
-            env.close()
-        print(f"wrote {out}")
+    _, factory = policy_factory(str(policy_dir))
+    camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
+    sim = SimCfg(num_envs=1, embodiment=embodiment, scene=cfg.video_scene, seed=cfg.eval.seed, camera=camera)
+    env = NavVecEnv(sim)
+    try:
+        record_video(env, closed_loop(factory(env)), cfg.video_steps, out)
+    finally:
+        env.close()
+    print(f"wrote {out}")
+
+
+def _run_videos(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    jobs = [
+        Job(f"video {model} {emb}", video_job, (cfg, dict(_rows(cfg, root, model))[emb], emb, out))
+        for model, emb in cfg.videos
+        if not (out := _video_path(root, model, emb)).is_file()
+    ]
+    run_jobs(jobs, workers, stage="videos")
 
 
 def _videos_done(cfg: PipelineCfg, root: Path) -> bool:
@@ -307,27 +401,41 @@ def _ablation_jobs(cfg: PipelineCfg, root: Path) -> list[tuple[str, Path, str, P
     return jobs
 
 
-def _run_ablations(cfg: PipelineCfg, root: Path) -> None:
+def _run_ablations(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     if not cfg.ablations:
         return
     unknown = sorted(set(cfg.rl_ablations) - set(RL_ABLATIONS))
     if unknown:
         raise ConfigError(f"rl_ablations: unknown '{unknown[0]}' (known: {', '.join(RL_ABLATIONS)})")
-    a = root / "ablations"
-    for v in cfg.rl_ablations:
-        rl = replace(cfg.rl, embodiment=cfg.ablation_robot, **RL_ABLATIONS[v])
-        train_residual(root / "il", a / f"rl_{v}", rl)
     unknown = sorted(set(cfg.distill_ablations) - set(DISTILL_ABLATIONS))
     if unknown:
         raise ConfigError(
             f"distill_ablations: unknown '{unknown[0]}' (known: {', '.join(DISTILL_ABLATIONS)})"
         )
-    for v in cfg.distill_ablations:
-        change = DISTILL_ABLATIONS[v]
-        if latest_checkpoint(a / f"gen_{v}") is None:
-            train_distill(root / "data", a / f"gen_{v}", replace(cfg.distill, embedding="physical", **change))
-    for _, run, emb, out in _ablation_jobs(cfg, root):
-        evaluate_cell(cfg, run, emb, out, list(cfg.eval.scenes))
+    a = root / "ablations"
+    jobs = [
+        Job(
+            f"rl {v}",
+            rl_job,
+            (root / "il", a / f"rl_{v}", replace(cfg.rl, embodiment=cfg.ablation_robot, **RL_ABLATIONS[v])),
+        )
+        for v in cfg.rl_ablations
+    ]
+    jobs += [
+        Job(
+            f"distill {v}",
+            distill_job,
+            (
+                root / "data",
+                a / f"gen_{v}",
+                replace(cfg.distill, embedding="physical", **DISTILL_ABLATIONS[v]),
+            ),
+        )
+        for v in cfg.distill_ablations
+    ]
+    run_jobs(jobs, workers, stage="ablations")
+    cells = [Cell(run, emb, out, tuple(cfg.eval.scenes)) for _, run, emb, out in _ablation_jobs(cfg, root)]
+    evaluate_cells(cfg, cells, workers, "ablations eval")
     table = write_ablation_table(cfg, root)
     print(table.read_text())
 
@@ -430,9 +538,16 @@ def _record_timings(root: Path, new: dict[str, float]) -> None:
     path.write_text(json.dumps({**old, **{k: round(v, 1) for k, v in new.items()}}, indent=2) + "\n")
 
 
-def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -> Path:
-    """Run every stage not yet complete; returns the summary file."""
+def run_pipeline(
+    cfg: PipelineCfg, root: str | Path, force: str | None = None, workers: Workers | None = None
+) -> Path:
+    """Run every stage not yet complete; returns the summary file.
+
+    ``workers`` runs each stage's independent jobs (specialists, evaluation cells, datasets,
+    generalists, videos) side by side on Ray (``compass.jobs``); None runs them in-process.
+    """
     root = Path(root)
+    workers = resolve(workers or Workers())
     names = stage_names()
     if force is not None and force not in names:
         raise ConfigError(f"--force: unknown stage '{force}' (stages: {', '.join(names)})")
@@ -451,7 +566,7 @@ def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -
             continue
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: running")
         t0 = time.perf_counter()
-        stage.run(cfg, root)
+        stage.run(cfg, root, workers)
         timings[stage.name] = time.perf_counter() - t0
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: finished in {timings[stage.name]:.0f} s")
         _record_timings(root, {stage.name: timings[stage.name]})
@@ -481,7 +596,9 @@ def run_pipeline(cfg: PipelineCfg, root: str | Path, force: str | None = None) -
 BENCHMARK_STAGES = ("eval_base", "eval_specialists", "eval_generalist", "videos")
 
 
-def run_benchmark(cfg: PipelineCfg, root: str | Path, out: str | Path) -> Path:
+def run_benchmark(
+    cfg: PipelineCfg, root: str | Path, out: str | Path, workers: Workers | None = None
+) -> Path:
     """``compass benchmark``: evaluate the trained models of a pipeline run and write the report.
 
     Cells already evaluated (same preset) are reused; the report (table.md, results.json,
@@ -494,7 +611,7 @@ def run_benchmark(cfg: PipelineCfg, root: str | Path, out: str | Path) -> Path:
     for stage in STAGES:
         if stage.name in BENCHMARK_STAGES and not stage.done(cfg, root):
             print(f"benchmark: {stage.name}")
-            stage.run(cfg, root)
+            stage.run(cfg, root, resolve(workers or Workers()))
     table = write_benchmark(
         root / "results", out, _eval_scenes(cfg), list(cfg.eval.embodiments), list(cfg.eval.scenes)
     )

@@ -91,10 +91,10 @@ class RecordCfg:
     planned_route_prob: float = 0.75
     """Probability that an episode's route is the simulator's (A* on the building's map, the
     default task), not the straight line (the paper's task)."""
-    blocked_share: float | None = 0.5
-    """Share of episodes whose map route runs into something the map misses (about a quarter
-    as tasks come, ``SimCfg.blocked_share``): more demonstrations of the teacher going round
-    what the map does not show. None: tasks as they come."""
+    blocked_share: float | None = None
+    """Share of episodes whose map route runs into something the map misses
+    (``SimCfg.blocked_share``); None: tasks as they come (about a quarter blocked). 0.5 was
+    tried: the base trained on it was weaker on every robot (README, "Stage 1")."""
     keep_failures: bool = False
     """Keep episodes that did not reach the goal (collisions under noise, time-outs)."""
     seed: int = 0
