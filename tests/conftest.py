@@ -35,3 +35,15 @@ def make_env(scene: str, embodiment: str = "carter", n: int = 1, **kw) -> NavVec
 def open_scene(tmp_path: Path) -> str:
     """An empty 12 x 12 m room."""
     return write_scene(tmp_path / "open.yaml", [])
+
+
+@pytest.fixture(scope="session")
+def tiny_base_run(tmp_path_factory) -> Path:
+    """A 2-step base policy of the tiny model on 4 office demonstrations, shared by the session."""
+    from compass.data.demos import record_demos
+    from compass.train.il import ILCfg, train_il
+    from test_stage1 import RECORD, TINY
+
+    root = tmp_path_factory.mktemp("tiny_base")
+    cfg = ILCfg(model=TINY, steps=2, batch_size=2, seq_len=4, eval_every=2, checkpoint_every=2)
+    return train_il(record_demos(RECORD, root / "demos.h5"), root / "il", cfg, show_progress=False)

@@ -34,16 +34,10 @@ CAMERA = CameraCfg(32, 48)
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, tiny_base_run):
     """Tiny base, h1 specialist and physical generalist run folders."""
-    from compass.data.demos import record_demos
-    from compass.train.il import ILCfg, train_il
-    from test_stage1 import RECORD, TINY
-
     root = tmp_path_factory.mktemp("export")
-    demos = record_demos(RECORD, root / "demos.h5")
-    il_cfg = ILCfg(model=TINY, steps=2, batch_size=2, seq_len=4, eval_every=2, checkpoint_every=2)
-    base = train_il(demos, root / "il", il_cfg, show_progress=False)
+    base = tiny_base_run
     rl_cfg = ResidualPPOCfg(
         embodiment="h1",
         scene="office",

@@ -104,19 +104,12 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     assert rl_cfg["config"]["scene"] == "warehouse_mix"
 
 
-def test_evaluate_cell_adds_only_missing_scenes(tmp_path: Path) -> None:
-    from compass.data.demos import record_demos
+def test_evaluate_cell_adds_only_missing_scenes(tmp_path: Path, tiny_base_run: Path) -> None:
     from compass.pipeline import cell_done, evaluate_cell
     from compass.sim.camera import CameraCfg
-    from compass.train.il import ILCfg, train_il
-    from test_stage1 import RECORD, TINY
+    from test_stage1 import TINY
 
-    il = train_il(
-        record_demos(RECORD, tmp_path / "demos.h5"),
-        tmp_path / "il",
-        ILCfg(model=TINY, steps=2, batch_size=2, seq_len=4, eval_every=2, checkpoint_every=2),
-        show_progress=False,
-    )
+    il = tiny_base_run
     base = get_preset("quick")
     cfg = replace(
         base,

@@ -6,24 +6,19 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from compass.data.demos import record_demos
 from compass.presets import get_preset
 from compass.sim.camera import CameraCfg
 from compass.sim.env import SimCfg
 from compass.train.checkpoint import latest_checkpoint, read_meta
-from compass.train.il import ILCfg, load_base_policy, train_il
+from compass.train.il import load_base_policy
 from compass.train.residual_env import ResidualNavEnv
 from compass.train.residual_rl import ResidualPPOCfg, build_models, load_specialist, make_ppo, train_residual
 from conftest import write_scene
-from test_stage1 import RECORD, TINY
 
 
-@pytest.fixture(scope="module")
-def base_run(tmp_path_factory):
-    root = tmp_path_factory.mktemp("stage2")
-    demos = record_demos(RECORD, root / "demos.h5")
-    cfg = ILCfg(model=TINY, steps=2, batch_size=2, seq_len=4, eval_every=2, checkpoint_every=2)
-    return train_il(demos, root / "il", cfg, show_progress=False)
+@pytest.fixture
+def base_run(tiny_base_run):
+    return tiny_base_run
 
 
 def _env(base_run, scene, n=4, residual=True, embodiment="h1"):

@@ -60,19 +60,9 @@ def test_physical_embedding_of_a_yaml_robot(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def specialist(tmp_path_factory):
-    from compass.data.demos import record_demos
-    from compass.train.il import ILCfg, train_il
-    from test_stage2 import RECORD, TINY
-
+def specialist(tmp_path_factory, tiny_base_run):
     root = tmp_path_factory.mktemp("stage3")
-    demos = record_demos(RECORD, root / "demos.h5")
-    base = train_il(
-        demos,
-        root / "il",
-        ILCfg(model=TINY, steps=2, batch_size=2, seq_len=4, eval_every=2, checkpoint_every=2),
-        show_progress=False,
-    )
+    base = tiny_base_run
     cfg = ResidualPPOCfg(
         embodiment="h1",
         scene="office",

@@ -316,7 +316,20 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     if args.scene is not None:
         cfg = dataclasses.replace(cfg, scene=args.scene)
     cfg = override(cfg, args.set)
-    run = train_residual(args.base, args.out, cfg)
+    from compass.train import distributed
+
+    torchrun = distributed.from_environment()
+    if args.nproc > 1 and torchrun is None:
+        from compass.train.checkpoint import resolve_checkpoint
+
+        resolve_checkpoint(
+            args.base, "base", "train it with `compass train il`"
+        )  # one line, not K tracebacks
+        run = distributed.launch(args.base, args.out, cfg, args.nproc)
+    else:
+        run = train_residual(args.base, args.out, cfg, rank=torchrun)
+        if torchrun is not None and not torchrun.main:
+            return 0
     print(f"trained {'RL-from-scratch' if args.scratch else 'residual'} policy in {run}")
     return 0
 
@@ -536,6 +549,12 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--scratch", action="store_true", help="RL from scratch: no base action")
     rl.add_argument("--depth-critic", action="store_true", help="critic on the privileged depth image")
     rl.add_argument("--curriculum", action="store_true", help="goal-distance curriculum")
+    rl.add_argument(
+        "--nproc",
+        type=_count(1),
+        default=1,
+        help="data-parallel ranks on this machine (torch.distributed, gloo): each steps its own num_envs envs",
+    )
     rl.add_argument(
         "--route",
         choices=ROUTE_KINDS,

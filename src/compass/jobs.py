@@ -96,7 +96,8 @@ def _call(fn: Callable[..., Any], args: tuple[Any, ...], threads: int) -> Any:
 _ray_started_here = False
 
 
-def _ensure_ray(workers: Workers) -> None:
+def start(workers: Workers) -> None:
+    """Start (or join) Ray for ``workers`` unless this process already has it."""
     global _ray_started_here
     import ray
 
@@ -150,7 +151,7 @@ def run_jobs(
         return []
     import ray
 
-    _ensure_ray(workers)
+    start(workers)
     threads = workers.job_threads()
     task = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES)(_call)
     t0 = time.perf_counter()

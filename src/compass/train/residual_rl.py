@@ -28,6 +28,7 @@ from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
 from compass.sim.env import SimCfg
 from compass.train.checkpoint import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
+from compass.train.distributed import Rank, check_in_sync
 from compass.train.il import load_base_policy
 from compass.train.residual_env import ResidualNavEnv
 
@@ -143,8 +144,14 @@ def build_models(
     return actor, critic
 
 
-def make_ppo(env: ResidualNavEnv, actor: nn.Module, critic: nn.Module, cfg: ResidualPPOCfg) -> PPO:
-    """rsl_rl PPO with the authors' hyper-parameters."""
+def make_ppo(
+    env: ResidualNavEnv,
+    actor: nn.Module,
+    critic: nn.Module,
+    cfg: ResidualPPOCfg,
+    multi_gpu_cfg: dict[str, int] | None = None,
+) -> PPO:
+    """rsl_rl PPO with the authors' hyper-parameters (``multi_gpu_cfg``: data-parallel ranks)."""
     storage = RolloutStorage("rl", env.num_envs, cfg.steps_per_env, env.get_observations(), [3], "cpu")
     return PPO(
         actor,
@@ -160,6 +167,7 @@ def make_ppo(env: ResidualNavEnv, actor: nn.Module, critic: nn.Module, cfg: Resi
         max_grad_norm=cfg.max_grad_norm,
         schedule=cfg.schedule,
         desired_kl=cfg.desired_kl,
+        multi_gpu_cfg=multi_gpu_cfg,
     )
 
 
@@ -177,36 +185,50 @@ def train_residual(
     cfg: ResidualPPOCfg,
     show_progress: bool = True,
     on_iteration: Callable[[int, dict[str, float]], None] | None = None,
+    rank: Rank | None = None,
 ) -> Path:
-    """Train (or resume) a specialist; returns the run folder."""
+    """Train (or resume) a specialist; returns the run folder.
+
+    ``rank`` makes this process one rank of a data-parallel run (``compass.train.distributed``):
+    its envs get their own seed, gradients are averaged across ranks, and only rank 0 writes.
+    """
     out_dir = Path(out_dir)
-    torch.manual_seed(cfg.seed)
+    rank = rank or Rank()
+    torch.manual_seed(rank.seed(cfg.seed))
     base_ckpt, _ = resolve_checkpoint(base_dir, "base", "train it with `compass train il`")
     base = load_base_policy(base_ckpt)
     camera = CameraCfg(base.cfg.image_height, base.cfg.image_width)
-    env = ResidualNavEnv(cfg.sim_cfg(camera), base, residual=cfg.residual, depth=cfg.depth_critic)
-    out_dir.mkdir(parents=True, exist_ok=True)  # only once the base and the robot loaded
+    sim_cfg = replace(cfg.sim_cfg(camera), seed=rank.seed(cfg.seed))
+    env = ResidualNavEnv(sim_cfg, base, residual=cfg.residual, depth=cfg.depth_critic)
+    if rank.main:
+        out_dir.mkdir(parents=True, exist_ok=True)  # only once the base and the robot loaded
     actor, critic = build_models(env, base, cfg)
-    alg = make_ppo(env, actor, critic, cfg)
+    alg = make_ppo(env, actor, critic, cfg, multi_gpu_cfg=rank.multi_gpu_cfg())
     holder = ActorCritic(actor, critic)
     meta = {
         "kind": "residual",
         "config": to_dict(cfg),
         "base": str(base_ckpt.resolve()),
         "camera": to_dict(camera),
+        "world_size": rank.world_size,
     }
-    save_yaml({"residual_ppo": cfg, "base": str(base_dir)}, out_dir / "config.yaml")
+    if rank.main:
+        save_yaml({"residual_ppo": cfg, "base": str(base_dir)}, out_dir / "config.yaml")
     start, env_steps = 0, 0
     ckpt = latest_checkpoint(out_dir)
     if ckpt is not None:
-        saved, _ = load_checkpoint(ckpt, holder, alg.optimizer, restore_rng=True)
+        saved, _ = load_checkpoint(ckpt, holder, alg.optimizer, restore_rng=rank.world_size == 1)
         start, env_steps = int(saved["step"]), int(saved["env_steps"])
         alg.learning_rate = float(saved["learning_rate"])
-    writer = SummaryWriter(str(out_dir / "tb"))
+        if rank.world_size > 1:
+            torch.manual_seed(rank.seed(cfg.seed) + start)  # ranks keep distinct sampling noise
+    if rank.world_size > 1:
+        alg.broadcast_parameters()  # every rank starts from rank 0's weights
+    writer = SummaryWriter(str(out_dir / "tb")) if rank.main else None
     obs = env.get_observations()
     bar = progress_bar(
         range(start, cfg.iterations),
-        show=show_progress,
+        show=show_progress and rank.main,
         initial=start,
         total=cfg.iterations,
         desc=f"rl {cfg.embodiment}",
@@ -240,7 +262,7 @@ def train_residual(
                 for key, value in ep.items():
                     if key.startswith("reward/") or key in ("return", "length"):
                         episodes.setdefault(key, []).extend(value.float().tolist())
-        env_steps += cfg.steps_per_env * cfg.num_envs
+        env_steps += cfg.steps_per_env * cfg.num_envs * rank.world_size
         collect_s = time.perf_counter() - t0
         with torch.inference_mode():
             alg.compute_returns(obs)
@@ -253,7 +275,8 @@ def train_residual(
         stats["policy/kl"] = _policy_kl(actor, sample, old_mean, old_std)
         stats["policy/std"] = float(actor.output_std.mean())
         stats["policy/learning_rate"] = float(alg.learning_rate)
-        stats["perf/env_steps_per_s"] = cfg.steps_per_env * cfg.num_envs / collect_s
+        stats["perf/env_steps_per_s"] = cfg.steps_per_env * cfg.num_envs * rank.world_size / collect_s
+        stats["perf/iteration_s"] = time.perf_counter() - t0  # rollout + PPO update, all ranks
         stats["env_steps"] = float(env_steps)
         stats["rollout/mean_reward"] = reward_sum / cfg.steps_per_env
         stats.update({f"rollout/{k}": v / cfg.steps_per_env for k, v in term_sums.items()})
@@ -265,8 +288,9 @@ def train_residual(
                 "time_outs": "timeout_rate",
             }.get(key, key)
             stats[f"episode/{name}"] = float(np.mean(values))
-        for k, v in stats.items():
-            writer.add_scalar(k, v, it + 1)
+        if writer is not None:
+            for k, v in stats.items():
+                writer.add_scalar(k, v, it + 1)
         history.append(stats)
         bar.set_postfix(
             sr=f"{stats.get('episode/sr', float('nan')):.2f}",
@@ -276,7 +300,7 @@ def train_residual(
         )
         if on_iteration is not None:
             on_iteration(it + 1, stats)
-        if (it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations:
+        if rank.main and ((it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations):
             save_checkpoint(
                 out_dir,
                 it + 1,
@@ -284,8 +308,10 @@ def train_residual(
                 alg.optimizer,
                 {**meta, "env_steps": env_steps, "learning_rate": alg.learning_rate},
             )
-    writer.close()
+    if writer is not None:
+        writer.close()
     env.sim.close()
+    check_in_sync(holder, rank)
     return out_dir
 
 
