@@ -328,3 +328,25 @@ def test_evaluation_splits_sr_by_whether_the_straight_line_is_blocked(tmp_path):
     assert res.sr_route_blocked == pytest.approx(np.mean([r["success"] for r in blocked]))
     assert res.sr_route_clear == pytest.approx(np.mean([r["success"] for r in clear]))
     assert res.sr_route_blocked > 0.5  # the teacher plans round the wall
+
+
+def test_shards_split_the_episodes_and_load_as_one_dataset(tmp_path, demos):
+    cfg = dataclasses.replace(RECORD, episodes=5, shards=2)
+    a, b = cfg.shard(0), cfg.shard(1)
+    assert (a.episodes, b.episodes) == (3, 2) and a.shards == b.shards == 1
+    assert a.seed == RECORD.seed and b.seed != a.seed and a.config_hash != b.config_hash
+    with pytest.raises(ValueError, match="shards"):
+        dataclasses.replace(RECORD, episodes=2, shards=3)
+    folder = tmp_path / "shards"
+    folder.mkdir()
+    (folder / "shard_0.h5").write_bytes(demos.read_bytes())
+    (folder / "shard_1.h5").write_bytes(demos.read_bytes())
+    one, one_attrs = load_demos(demos)
+    both, attrs = load_demos(folder)
+    n, eps = int(one_attrs["frames"]), int(one_attrs["episodes"])
+    assert int(attrs["episodes"]) == 2 * eps and int(attrs["frames"]) == 2 * n and int(attrs["shards"]) == 2
+    assert np.array_equal(both["rgb"][n:], one["rgb"]) and np.array_equal(both["action"][:n], one["action"])
+    assert np.array_equal(both["episode"][n:], one["episode"] + eps)  # ids follow on
+    assert len(np.unique(both["episode"])) == 2 * eps
+    with pytest.raises(DatasetError, match="no demonstration files"):
+        load_demos(tmp_path)  # a folder without *.h5 (the shards are one level down)

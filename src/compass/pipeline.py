@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from compass.config import ConfigError, save_yaml
-from compass.data.demos import load_demos, record_demos
+from compass.data.demos import RecordCfg, load_demos, record_demos
 from compass.data.specialists import SpecialistRecordCfg, load_specialist_data, record_specialist
 from compass.eval.benchmark import write_benchmark
 from compass.eval.evaluate import format_table, write_trials_csv
@@ -45,30 +45,52 @@ class Stage:
     outputs: Callable[[Path], list[Path]]
 
 
-def _demos_path(root: Path) -> Path:
-    return root / "demos.h5"
+def _demos_path(cfg: PipelineCfg, root: Path) -> Path:
+    """demos.h5, or the folder of its shards (``RecordCfg.shards`` > 1)."""
+    return root / "demos.h5" if cfg.record.shards == 1 else root / "demos"
 
 
-def _run_demos(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
-    bar = progress_bar(total=cfg.record.episodes, desc="demos", unit="ep")
+def _shard_files(cfg: PipelineCfg, root: Path) -> list[tuple[RecordCfg, Path]]:
+    if cfg.record.shards == 1:
+        return [(cfg.record, root / "demos.h5")]
+    n = cfg.record.shards
+    return [(cfg.record.shard(k), root / "demos" / f"shard_{k:03d}_of_{n:03d}.h5") for k in range(n)]
+
+
+def demos_job(cfg: RecordCfg, out: Path, label: str) -> None:
+    """One demonstration file (resumes a partly written one), with its progress bar."""
+    bar = progress_bar(total=cfg.episodes, desc=label, unit="ep")
 
     def progress(done: int, total: int) -> None:
         bar.update(done - bar.n)
 
-    record_demos(cfg.record, _demos_path(root), progress=progress)
+    record_demos(cfg, out, progress=progress)
     bar.close()
 
 
-def _demos_done(cfg: PipelineCfg, root: Path) -> bool:
-    path = _demos_path(root)
+def _run_demos(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    files = _shard_files(cfg, root)
+    jobs = [
+        Job(f"demos {out.stem}", demos_job, (shard, out, "demos" if len(files) == 1 else f"demos {k}"))
+        for k, (shard, out) in enumerate(files)
+        if not _file_done(out, shard.episodes)
+    ]
+    run_jobs(jobs, workers, stage="demos")
+
+
+def _file_done(path: Path, episodes: int) -> bool:
     if not path.is_file():
         return False
     _, attrs = load_demos(path, ("episode",))
-    return int(attrs["episodes"]) >= cfg.record.episodes
+    return int(attrs["episodes"]) >= episodes
+
+
+def _demos_done(cfg: PipelineCfg, root: Path) -> bool:
+    return all(_file_done(out, shard.episodes) for shard, out in _shard_files(cfg, root))
 
 
 def _run_il(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
-    train_il(_demos_path(root), root / "il", cfg.il)
+    train_il(_demos_path(cfg, root), root / "il", cfg.il)
 
 
 def _il_done(cfg: PipelineCfg, root: Path) -> bool:
@@ -503,7 +525,7 @@ def write_ablation_table(cfg: PipelineCfg, root: Path) -> Path:
 
 
 STAGES = (
-    Stage("demos", _run_demos, _demos_done, lambda r: [_demos_path(r)]),
+    Stage("demos", _run_demos, _demos_done, lambda r: [r / "demos.h5", r / "demos"]),
     Stage("il", _run_il, _il_done, lambda r: [r / "il"]),
     Stage("eval_base", _run_eval_base, _eval_base_done, lambda r: list((r / "results").glob("base_*.json"))),
     Stage("rl", _run_rl, _rl_done, lambda r: [r / "rl"]),

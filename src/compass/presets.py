@@ -81,7 +81,7 @@ class PipelineCfg:
 PRESETS: dict[str, PipelineCfg] = {
     "quick": PipelineCfg(
         name="quick",
-        record=RecordCfg(episodes=24, num_envs=8, pool_size=2),
+        record=RecordCfg(episodes=24, num_envs=8, pool_size=2, shards=2),
         il=ILCfg(steps=40, batch_size=8, seq_len=4, eval_every=20, checkpoint_every=20),
         rl=ResidualPPOCfg(num_envs=8, pool_size=2, steps_per_env=16, iterations=3, checkpoint_every=1),
         eval=EvalCfg(trials=8, num_envs=8, embodiments=("carter", "h1"), pool_size=2, episode_length=64),
@@ -94,7 +94,7 @@ PRESETS: dict[str, PipelineCfg] = {
     ),
     "standard": PipelineCfg(
         name="standard",
-        record=RecordCfg(episodes=1150, num_envs=32, pool_size=16),
+        record=RecordCfg(episodes=1150, num_envs=32, pool_size=16, shards=2),
         il=ILCfg(steps=3600, batch_size=16, seq_len=8, eval_every=300, checkpoint_every=300),
         rl=ResidualPPOCfg(num_envs=64, pool_size=16, steps_per_env=32, iterations=150, checkpoint_every=10),
         record_specialists=SpecialistRecordCfg(episodes=256, num_envs=32, pool_size=16),
@@ -103,7 +103,7 @@ PRESETS: dict[str, PipelineCfg] = {
     ),
     "paper": PipelineCfg(
         name="paper",
-        record=RecordCfg(episodes=3000, num_envs=32, pool_size=32),
+        record=RecordCfg(episodes=3000, num_envs=32, pool_size=32, shards=8),
         il=ILCfg(steps=20000, batch_size=32, seq_len=8, eval_every=1000, checkpoint_every=1000),
         rl=ResidualPPOCfg(num_envs=128, pool_size=32, steps_per_env=32, iterations=1000, checkpoint_every=25),
         record_specialists=SpecialistRecordCfg(episodes=1024, num_envs=64, pool_size=32),

@@ -35,7 +35,7 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +73,10 @@ def _fields(h: int, w: int) -> dict[str, tuple[tuple[int, ...], type]]:
     }
 
 
+SHARD_SEED_STRIDE = 10_000_019
+"""Shard k records with ``seed + k * SHARD_SEED_STRIDE`` (far from a resume's 1000-step offsets)."""
+
+
 @dataclass(frozen=True)
 class RecordCfg:
     """What ``record_demos`` records."""
@@ -98,14 +102,28 @@ class RecordCfg:
     keep_failures: bool = False
     """Keep episodes that did not reach the goal (collisions under noise, time-outs)."""
     seed: int = 0
+    shards: int = 1
+    """Independent recordings the episodes are split into (``shard``): files of one folder
+    that ``load_demos`` reads as one dataset, and jobs that ``compass pipeline --workers``
+    runs side by side. Part of the data's definition: the same shards give the same data
+    however many run at once."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1 or self.num_envs < 1:
             raise ValueError("episodes and num_envs must be >= 1")
+        if not 1 <= self.shards <= self.episodes:
+            raise ValueError(f"shards must be in [1, episodes={self.episodes}], got {self.shards}")
         if not (0 <= self.noise_prob <= 1 and 0 <= self.planned_route_prob <= 1):
             raise ValueError("noise_prob and planned_route_prob must be in [0, 1]")
         if self.blocked_share is not None and not 0 <= self.blocked_share <= 1:
             raise ValueError("blocked_share must be in [0, 1]")
+
+    def shard(self, k: int) -> RecordCfg:
+        """Shard ``k`` of ``shards``: its share of the episodes, its own seed, one file."""
+        if not 0 <= k < self.shards:
+            raise ValueError(f"shard {k} of {self.shards}")
+        share = self.episodes // self.shards + (k < self.episodes % self.shards)
+        return replace(self, episodes=share, seed=self.seed + k * SHARD_SEED_STRIDE, shards=1)
 
     @property
     def config_hash(self) -> str:
@@ -239,12 +257,17 @@ def _stack_episode(steps: list[dict[str, np.ndarray]], index: int, planned: bool
 def load_demos(
     path: str | Path, fields: tuple[str, ...] | None = None
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read a demonstration file into memory after validating its schema.
+    """Read a demonstration file (or a folder of shards) into memory after validating its schema.
 
-    Returns (arrays, attributes). Raises ``DatasetError`` with a one-line message for a
-    missing, truncated or foreign file, or one whose datasets have the wrong shape/dtype.
+    Returns (arrays, attributes). A folder's ``*.h5`` files are read in name order as one
+    dataset: episode ids renumbered to follow on, ``episodes`` and ``frames`` summed,
+    ``shards`` their number, the other attributes the first file's. Raises ``DatasetError``
+    with a one-line message for a missing, truncated or foreign file, or one whose datasets
+    have the wrong shape/dtype.
     """
     path = Path(path)
+    if path.is_dir():
+        return _load_shards(path, fields)
     if path.is_file():
         try:
             with h5py.File(path, "r") as f:
@@ -254,3 +277,28 @@ def load_demos(
     else:
         h, w = 0, 0
     return read_validated(path, _fields(h, w), fields)
+
+
+def _load_shards(
+    folder: Path, fields: tuple[str, ...] | None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    files = sorted(folder.glob("*.h5"))
+    if not files:
+        raise DatasetError(f"{folder}: no demonstration files (*.h5) in this folder")
+    parts = [load_demos(f, fields) for f in files]
+    offset, arrays = 0, []
+    for part, attrs in parts:
+        if "episode" in part:
+            part = {**part, "episode": part["episode"] + np.int32(offset)}
+        arrays.append(part)
+        offset += int(attrs["episodes"])
+    shapes = {k: v.shape[1:] for k, v in arrays[0].items()}
+    for f, part in zip(files, arrays, strict=True):
+        if {k: v.shape[1:] for k, v in part.items()} != shapes:
+            raise DatasetError(f"{f}: shapes differ from {files[0].name} (another camera size?)")
+    merged = {k: np.concatenate([p[k] for p in arrays]) for k in arrays[0]}
+    attrs = dict(parts[0][1])
+    attrs["episodes"] = offset
+    attrs["frames"] = sum(int(a["frames"]) for _, a in parts)
+    attrs["shards"] = len(files)
+    return merged, attrs
