@@ -533,7 +533,11 @@ def build_parser() -> argparse.ArgumentParser:
     train = commands.add_parser("train", help="train a stage")
     train_commands = train.add_subparsers(dest="train_command", required=True, metavar="TRAIN_COMMAND")
     il = train_commands.add_parser("il", help="stage 1: world model + base policy from demonstrations")
-    il.add_argument("--data", required=True, help="demonstrations .h5")
+    il.add_argument(
+        "--data",
+        required=True,
+        help="demonstrations: an .h5 file, or a folder of shards (runs/<preset>/demos)",
+    )
     il.add_argument("--out", required=True, type=_out_dir, help="run folder (resumed if it has checkpoints)")
     il.add_argument("--preset", choices=("quick", "standard", "paper"), default="standard")
     il.add_argument("--steps", type=_count(1), default=None, help="override the preset's step count")

@@ -19,7 +19,7 @@ from typing import Any
 
 from compass.config import ConfigError, save_yaml
 from compass.data.demos import RecordCfg, load_demos, record_demos
-from compass.data.specialists import SpecialistRecordCfg, load_specialist_data, record_specialist
+from compass.data.specialists import load_specialist_data, record_specialist
 from compass.eval.benchmark import write_benchmark
 from compass.eval.evaluate import format_table, write_trials_csv
 from compass.eval.policies import policy_factory
@@ -30,7 +30,7 @@ from compass.sim.camera import CameraCfg
 from compass.train.checkpoint import latest_checkpoint, read_meta
 from compass.train.distill import DistillCfg, train_distill
 from compass.train.il import train_il
-from compass.train.residual_rl import ResidualPPOCfg, train_residual
+from compass.train.residual_rl import train_residual
 
 EMBEDDINGS = ("physical", "onehot")
 
@@ -277,14 +277,9 @@ def _eval_base_done(cfg: PipelineCfg, root: Path) -> bool:
     return _all_done(cfg, root, "base")
 
 
-def rl_job(base_dir: Path, out_dir: Path, cfg: ResidualPPOCfg) -> None:
-    """One specialist (resumes from its checkpoints)."""
-    train_residual(base_dir, out_dir, cfg)
-
-
 def _run_rl(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     jobs = [
-        Job(f"rl {emb}", rl_job, (root / "il", root / "rl" / emb, replace(cfg.rl, embodiment=emb)))
+        Job(f"rl {emb}", train_residual, (root / "il", root / "rl" / emb, replace(cfg.rl, embodiment=emb)))
         for emb in cfg.rl_embodiments
     ]
     run_jobs(jobs, workers, stage="rl")
@@ -306,16 +301,11 @@ def _eval_specialists_done(cfg: PipelineCfg, root: Path) -> bool:
     return _all_done(cfg, root, "specialist")
 
 
-def record_job(run_dir: Path, out: Path, cfg: SpecialistRecordCfg) -> None:
-    """One specialist's distillation dataset (resumes a partly written file)."""
-    record_specialist(run_dir, out, cfg)
-
-
 def _run_record(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     jobs = [
         Job(
             f"record {emb}",
-            record_job,
+            record_specialist,
             (root / "rl" / emb, root / "data" / f"{emb}.h5", cfg.record_specialists),
         )
         for emb in cfg.rl_embodiments
@@ -438,7 +428,7 @@ def _run_ablations(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     jobs = [
         Job(
             f"rl {v}",
-            rl_job,
+            train_residual,
             (root / "il", a / f"rl_{v}", replace(cfg.rl, embodiment=cfg.ablation_robot, **RL_ABLATIONS[v])),
         )
         for v in cfg.rl_ablations
