@@ -39,6 +39,10 @@ def die_once(marker: str) -> str:
     return path.read_text()
 
 
+def die_always() -> None:
+    os._exit(1)
+
+
 def test_serial_jobs_run_in_order_and_report_each_result() -> None:
     seen: list[tuple[str, int]] = []
     jobs = [Job(f"sq {i}", square, (i,)) for i in range(4)]
@@ -78,6 +82,8 @@ def test_ray_jobs_return_in_job_order_with_their_thread_count(tmp_path: Path, mo
             run_jobs([Job("bad", refuse, ("robo",)), Job("sq", square, (2,))], Workers(2, threads=1))
         marker = tmp_path / "marker"
         assert run_jobs([Job("dies", die_once, (str(marker),))], Workers(2, threads=1)) == ["died"]
+        with pytest.raises(RuntimeError, match="job 'doomed' was lost .*rerun the same command"):
+            run_jobs([Job("doomed", die_always)], Workers(2, threads=1))
     finally:
         jobs.shutdown()
 

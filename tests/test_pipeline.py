@@ -26,7 +26,9 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 2
     assert "interrupted" in capsys.readouterr().err
     monkeypatch.setattr(pipeline, "train_residual", real)
-    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0
+    # the killed in-process run resumes as jobs on 2 Ray workers (in-process without Ray)
+    workers = ["--workers", "2"]
+    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), *workers]) == 0
     out = capsys.readouterr().out
     for stage in ("demos", "il", "eval_base"):
         assert f"{stage}: done, skipping" in out
@@ -71,7 +73,10 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     assert "| h1 | specialist |" in out
     # --force redoes that stage only (and what follows it)
     before = (root / "il" / "latest").read_text()
-    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--force", "eval_base"]) == 0
+    assert (
+        main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--force", "eval_base", *workers])
+        == 0
+    )
     out = capsys.readouterr().out
     assert "eval_base: running" in out and "il: done, skipping" in out
     assert "rl: done, skipping" in out and "eval_specialists: done, skipping" in out
@@ -85,7 +90,7 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     assert (report_dir / "table.md").read_text() == (root / "benchmark" / "table.md").read_text()
     assert (report_dir / "base_h1.csv").is_file() and list((report_dir / "videos").glob("*.mp4"))
     # the ablations stage (opt-in) trains and evaluates the Table 2-3 variants
-    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--ablations"]) == 0
+    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--ablations", *workers]) == 0
     out = capsys.readouterr().out
     assert "ablations: running" in out and out.count("done, skipping") == 9
     table = (root / "ablations" / "table.md").read_text()

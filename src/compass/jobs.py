@@ -170,6 +170,14 @@ def run_jobs(
                 ray.cancel(ref, force=True)
             cause = err.cause if isinstance(err.cause, BaseException) else err
             raise cause from None
+        except ray.exceptions.RayError as err:  # the worker died MAX_RETRIES + 1 times, or Ray did
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+            raise RuntimeError(
+                f"{stage}: job '{jobs[i].label}' was lost ({type(err).__name__}: {first}); "
+                "rerun the same command to resume"
+            ) from err
         if on_result is not None:
             on_result(jobs[i], results[i])
         done = len(jobs) - len(pending)
