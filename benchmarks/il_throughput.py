@@ -1,7 +1,7 @@
 """Stage-1 speed: IL training frames/s and one-env inference latency of the base policy.
 
 Training runs ``sequence_losses`` + backward + AdamW on random (B, T) batches of the default
-model (64x96 images) with all cores; inference times ``BaseNavigator.step`` for one env on
+model (64x96 images) with all cores (``--threads N``: N); inference times ``BaseNavigator.step`` for one env on
 one CPU thread (the deploy case). Prints one JSON object.
 
     python benchmarks/il_throughput.py [--steps 20]
@@ -41,10 +41,11 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--seq", type=int, default=8)
+    parser.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="training threads")
     args = parser.parse_args()
     cfg = ILCfg(batch_size=args.batch, seq_len=args.seq)
     mc = WorldModelCfg()
-    torch.set_num_threads(os.cpu_count() or 1)
+    torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     model = BaseNavigator(mc)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)

@@ -59,7 +59,7 @@ def bench_eval(args: argparse.Namespace) -> None:
             wall = time.perf_counter() - t0
             written[name] = _files(Path(tmp))
         trials = len(robots) * len(scenes) * args.trials
-        rows[name] = {"condition": name, "workers": workers.count, "threads_per_job": n if not workers.parallel else 1,
+        rows[name] = {"condition": name, "workers": workers.count, "threads_per_job": workers.job_threads() if workers.parallel else n,
                       "trials": trials, "wall_s": round(wall, 1), "trials_per_s": round(trials / wall, 3), **extra}  # fmt: skip
     jobs.shutdown()
     threads.configure(all_threads)

@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from compass.threads import requested_threads
+from compass.threads import share
 
 MAX_RETRIES = 2
 """Times Ray reruns a task whose worker process died (a job resumes from its checkpoint)."""
@@ -65,9 +65,7 @@ class Workers:
 
     def job_threads(self) -> int:
         """Threads (and Ray CPUs) per job."""
-        if self.threads is not None:
-            return self.threads
-        return max(1, requested_threads() // self.count)
+        return self.threads if self.threads is not None else share(self.count)
 
 
 def ray_installed() -> bool:

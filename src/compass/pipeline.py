@@ -201,7 +201,7 @@ def evaluate_cells(
     killed run resumes at the next missing scene.
     """
     e = cfg.eval
-    jobs, owner = [], []
+    jobs, cell_of = [], {}
     for cell in cells:
         have = set()
         if cell.out.is_file():
@@ -213,8 +213,7 @@ def evaluate_cells(
             trials = cell.trials or e.trials_for(scene)
             args = (cfg, cell.policy_dir, cell.embodiment, scene, route, trials)
             jobs.append(Job(f"{cell.out.stem} {scene}", eval_scene_job, args))
-            owner.append(cell)
-    cell_of = {id(job): cell for job, cell in zip(jobs, owner, strict=True)}
+            cell_of[id(jobs[-1])] = cell
     run_jobs(jobs, workers, on_result=lambda job, part: _merge_scene(cell_of[id(job)], part), stage=stage)
 
 

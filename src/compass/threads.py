@@ -59,3 +59,8 @@ def configure(threads: int | None = None) -> int:
 def pool_threads() -> int:
     """Threads a pool of this process should use (``configure``'s value, else the CPUs)."""
     return _configured if _configured is not None else requested_threads()
+
+
+def share(parts: int) -> int:
+    """Threads for each of ``parts`` jobs or ranks side by side: an equal share, at least one."""
+    return max(1, pool_threads() // parts)

@@ -85,7 +85,7 @@ def launch(base_dir: str | Path, out_dir: str | Path, cfg: object, nproc: int) -
 
     if nproc < 1:
         raise ValueError(f"--nproc must be >= 1, got {nproc}")
-    threads = max(1, pools.pool_threads() // nproc)
+    threads = pools.share(nproc)
     with tempfile.TemporaryDirectory() as tmp:
         init_file = str(Path(tmp) / "rendezvous")
         mp.start_processes(
