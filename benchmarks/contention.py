@@ -155,9 +155,17 @@ def main() -> None:
         default="PASSIVE",
         help="OMP_WAIT_POLICY of the workers ('' = OpenMP's own default, how compass ran before)",
     )
+    parser.add_argument(
+        "--spin-count",
+        default=None,
+        help="GOMP_SPINCOUNT of the workers: how long an OpenMP thread spins before it sleeps "
+        "(with OMP_WAIT_POLICY unset; default: compass's own setting)",
+    )
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     os.environ["OMP_WAIT_POLICY"] = args.omp_wait_policy  # inherited by every worker
+    if args.spin_count is not None:
+        os.environ["GOMP_SPINCOUNT"] = args.spin_count
     if args.worker:
         _worker(args.worker, args.scale)
         return
@@ -188,7 +196,8 @@ def main() -> None:
                             "ratio": round(measured / predicted, 2), "goal_ratio": 1.3})  # fmt: skip
     for row in summary:
         print(json.dumps(row), flush=True)
-    print(json.dumps({"cpus": cpus, "omp_wait_policy": args.omp_wait_policy}), flush=True)
+    print(json.dumps({"cpus": cpus, "omp_wait_policy": args.omp_wait_policy,
+                      "gomp_spincount": os.environ.get("GOMP_SPINCOUNT")}), flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -62,6 +62,32 @@ def test_the_teacher_detours_round_an_unmapped_box_it_sees(tmp_path):
     assert teacher.replans[0] >= 1  # the camera showed the bin on the path
 
 
+def test_the_teacher_recovers_when_its_map_shows_no_way_through(tmp_path):
+    """A map object drawn across the corridor (it stood there once) leaves no path on the map."""
+    from compass.sim.occupancy import OccupancyMap, signed_distance
+
+    env = make_env(_corridor(tmp_path, obstacle=False), render=False)
+    inst = env.instances[0]
+    stale = inst.omap.occupied.copy()
+    xy = inst.omap.cell_to_world(*np.indices(stale.shape))
+    stale |= (np.abs(xy[..., 0] - 6.0) < 0.3) & (xy[..., 1] > 4.8) & (xy[..., 1] < 7.2)  # across it
+    inst.map = OccupancyMap(stale, signed_distance(stale, inst.omap.resolution), inst.omap.origin,
+                            inst.omap.resolution)  # fmt: skip
+    env.planner.set_maps([inst.map])
+    teacher = Teacher(env)
+    env.place([0], torch.tensor([[2.0, 6.0, 0.0]]), torch.tensor([[10.0, 6.0, 0.0]]), instance=0)
+    teacher.update_plans()
+    assert teacher.planner.plan_failures >= 1 and teacher.recovering[0]  # no path on the map
+    outcome = None
+    for _ in range(env.cfg.episode_length):
+        _, _, term, trunc, info = env.step(teacher.act())
+        if bool(term[0] | trunc[0]):
+            outcome = info
+            break
+    # the camera showed the corridor open; the teacher planned through it and arrived
+    assert outcome is not None and bool(outcome["success"][0]) and not bool(outcome["collision"][0])
+
+
 def test_map_mismatch_is_deterministic_by_seed_and_zero_gives_the_true_map():
     def maps(seed: int, mismatch: float) -> list[tuple[np.ndarray, np.ndarray]]:
         scene = make_scene("warehouse_multi_rack", np.random.default_rng(seed))

@@ -41,6 +41,8 @@ class RoutePlanner:
         """A* searches run so far."""
         self.plan_failures = 0
         """Plans that found no path (the straight line is used instead)."""
+        self.failed = np.zeros(num_envs, dtype=bool)
+        """Each env's current path is such a straight line (its last plan found no path)."""
 
     def set_maps(self, maps: Sequence[OccupancyMap]) -> None:
         """New planner maps, one per scene instance; forgets every path."""
@@ -65,16 +67,18 @@ class RoutePlanner:
         elif cost is None:
             cost = cost_map(omap, self.inflation)
         self.plans += 1
-        path = plan_path(omap, cost, start, goal)
-        if path is None:
+        found = plan_path(omap, cost, start, goal)
+        if found is None:
             self.plan_failures += 1
-            path = np.stack([start, goal])
+        path = np.stack([start, goal]) if found is None else found
         self.set_path(i, path, goal)
+        self.failed[i] = found is None
         return path
 
     def set_path(self, i: int, path: np.ndarray, goal: np.ndarray | None = None) -> None:
         """Give env ``i`` a path planned elsewhere (progress restarts at its first point)."""
         self.paths[i] = path
+        self.failed[i] = False
         self.progress[i] = 0
         self._goal_seen[i] = path[-1] if goal is None else goal[:2]
 

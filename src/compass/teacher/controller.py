@@ -62,6 +62,11 @@ class TeacherCfg:
     proximity_range: float = 0.3
     """Beyond its footprint's circumscribed radius, how far the robot senses all round (bumpers,
     proximity sensors); everything else it knows of the world comes from the map and camera."""
+    recovery_penalty: float = 25.0
+    """When the believed map leaves no path, the cost of crossing one cell the map says is
+    occupied but the robot has not sensed (the optimistic recovery plan)."""
+    recovery_replan_steps: int = 5
+    """While on a recovery plan, replan this often (steps) as the camera corrects the map."""
     oracle_map: bool = False
     """Plan on the true map and ignore the camera (the privileged teacher of the paper's task)."""
 
@@ -80,6 +85,11 @@ class Teacher:
         self._pool_id = -1
         self.replans = np.zeros(env.num_envs, dtype=np.int64)
         """Plans made because the camera showed an obstacle on the path, per env (cumulative)."""
+        self.recovering = np.zeros(env.num_envs, dtype=bool)
+        """Env follows an optimistic recovery plan (its believed map had no path)."""
+        self.recoveries = 0
+        """Recovery plans made so far."""
+        self._recovered_at = np.zeros(env.num_envs, dtype=np.int64)
 
     # ------------------------------------------------------------------ planning
     @property
@@ -108,6 +118,7 @@ class Teacher:
             and env.cfg.route == ("oracle" if self.cfg.oracle_map else "planned")
             and abs(env.planner.inflation - self.inflation) < 1e-9
             and env.planner.paths[i] is not None
+            and not env.planner.failed[i]
             and int(env.planner.progress[i]) == 0
             and env.step_count[i] == 0
         )
@@ -116,6 +127,7 @@ class Teacher:
             path = env.planner.paths[i]
             assert path is not None
             self.planner.set_path(i, path, goal)
+            self.recovering[i] = False
         else:
             self._plan_or_recover(i, pose, goal, omap)
 
@@ -135,13 +147,19 @@ class Teacher:
                 if not self.cfg.oracle_map:
                     self._sense_near(i, pose[i])
                 self._start_episode(i, pose[i], goal[i])
+                near = np.zeros((0, 2))
             else:
-                if not self.cfg.oracle_map:
-                    self._sense_near(i, pose[i])
+                near = np.zeros((0, 2)) if self.cfg.oracle_map else self._sense_near(i, pose[i])
                 replan = self.planner.strayed(i, pose[i])
+                if (
+                    self.recovering[i]
+                    and int(env.step_count[i]) - self._recovered_at[i] >= self.cfg.recovery_replan_steps
+                ):
+                    replan = True
             if not self.cfg.oracle_map:
                 truth = env.instances[int(env.instance[i])].omap
                 seen = self.costmap.observe(i, truth, np.array([cam_x[i], cam_y[i]]), float(pose[i, 2]))
+                seen = np.concatenate([near, seen]) if len(near) else seen
                 if len(seen) and self._on_path(i, seen):
                     replan = True
                     self.replans[i] += 1
@@ -149,19 +167,30 @@ class Teacher:
                 omap = self.costmap.current(i, self._map(i)) if not self.cfg.oracle_map else self._map(i)
                 self._plan_or_recover(i, pose[i], goal[i], omap)
 
-    def _sense_near(self, i: int, pose: np.ndarray) -> None:
+    def _sense_near(self, i: int, pose: np.ndarray) -> np.ndarray:
+        """What the proximity ring newly shows: world (K, 2) obstacle cells."""
         truth = self.env.instances[int(self.env.instance[i])].omap
         radius = self.env.embodiment.footprint.circumscribed_radius + self.cfg.proximity_range
-        self.costmap.sense_near(i, truth, pose, radius)
+        return self.costmap.sense_near(i, truth, pose, radius)
 
     def _plan_or_recover(self, i: int, pose: np.ndarray, goal: np.ndarray, omap: OccupancyMap) -> None:
-        """Plan on ``omap``; if no path, forget what was seen (a costmap reset) and plan on the map."""
+        """Plan on ``omap``; if it leaves no path, plan optimistically and keep replanning.
+
+        The recovery plan treats the map's obstacles that the robot has not sensed itself
+        as passable at a cost (``recovery_penalty`` a cell): a misplaced map object across a
+        doorway or on the goal. Following it, the camera clears or confirms them; every
+        ``recovery_replan_steps`` the teacher tries a normal plan again.
+        """
         failures = self.planner.plan_failures
         self.planner.plan(i, pose, goal, 0, omap)
+        self.recovering[i] = False
         if self.planner.plan_failures > failures and not self.cfg.oracle_map:
-            self.costmap.reset(i, self._map(i))
-            self._sense_near(i, pose)
-            self.planner.plan(i, pose, goal, 0, self.costmap.current(i, self._map(i)))
+            template = self._map(i)
+            cost = self.costmap.optimistic_cost(i, template, self.inflation, self.cfg.recovery_penalty)
+            self.planner.plan(i, pose, goal, 0, template, cost)
+            self.recovering[i] = True
+            self.recoveries += 1
+            self._recovered_at[i] = int(self.env.step_count[i])
 
     def _camera_xy(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         fwd = self.env.embodiment.camera.forward
@@ -233,7 +262,7 @@ class Teacher:
         """Replace commands whose simulated next ``safety_horizon`` steps collide on the believed map.
 
         Tries, in order: the command, half its speed, turning in place either way, backing
-        up slowly, stopping.
+        up slowly, stopping. The next step is checked at the simulator's substeps.
         """
         env = self.env
         v, w = command[:, 0:1], command[:, 2:3]
@@ -249,13 +278,19 @@ class Teacher:
         chosen = torch.zeros_like(command)
         open_ = torch.ones(env.num_envs, dtype=torch.bool)
         max_step = env.loco.max_step
+        grids = None if self.cfg.oracle_map else self.costmap.grids
+        sub = env.cfg.substeps
         for cand in candidates:
+            if not open_.any():
+                break
             pose, vel = env.pose.clone(), env.loco.velocity.clone()
             hit = torch.zeros(env.num_envs, dtype=torch.bool)
-            for _ in range(self.cfg.safety_horizon):
+            for k in range(self.cfg.safety_horizon):
                 vel = vel + torch.maximum(torch.minimum(cand - vel, max_step), -max_step)
-                pose = integrate_pose(pose, vel, env.cfg.dt)
-                hit |= env.collides(pose, env.instance, None if self.cfg.oracle_map else self.costmap.grids)
+                # the next step at the simulator's substeps (where it checks collisions), later ones whole
+                for _ in range(sub if k == 0 else 1):
+                    pose = integrate_pose(pose, vel, env.cfg.dt / (sub if k == 0 else 1))
+                    hit |= env.collides(pose, env.instance, grids)
             take = open_ & ~hit
             chosen[take] = cand[take]
             open_ &= hit

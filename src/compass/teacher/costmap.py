@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from numba import njit
 
+from compass.sim.astar import cost_map
 from compass.sim.occupancy import OccupancyMap, signed_distance
 
 
@@ -30,11 +31,12 @@ def scan_kernel(  # pragma: no cover - compiled
     n_rays: int,
     out_rows: np.ndarray,
     out_cols: np.ndarray,
+    sensed: np.ndarray,
 ) -> tuple[int, int]:
     """Copy the true cells along ``n_rays`` rays (grid units) into ``belief``.
 
-    Returns (newly marked obstacle cells, written to ``out_rows``/``out_cols`` up to their
-    size; newly cleared cells).
+    Every cell a ray reaches is set in ``sensed``. Returns (newly marked obstacle cells,
+    written to ``out_rows``/``out_cols`` up to their size; newly cleared cells).
     """
     h, w = truth.shape
     marked = 0
@@ -48,6 +50,7 @@ def scan_kernel(  # pragma: no cover - compiled
             r = int(math.floor(y0 + dy * t))
             if r < 0 or r >= h or c < 0 or c >= w:
                 break
+            sensed[r, c] = True
             if truth[r, c]:
                 if not belief[r, c]:
                     belief[r, c] = True
@@ -75,6 +78,8 @@ class Costmap:
         """Each env's believed map with its SDF as of its last plan (None: not yet built)."""
         self.dirty = np.zeros(num_envs, dtype=bool)
         """The grid changed since ``maps`` was built."""
+        self.sensed = np.zeros((num_envs, *grid_shape), dtype=bool)
+        """(N, H, W) cells the robot has seen itself this episode (camera rays, proximity ring)."""
         self.hfov = math.radians(hfov_deg)
         self.max_range = max_range
         self.rays = rays
@@ -88,6 +93,7 @@ class Costmap:
         self.grids[i, :h, :w] = torch.from_numpy(omap.occupied)
         self.maps[i] = omap
         self.dirty[i] = False
+        self.sensed[i] = False
 
     def observe(self, i: int, truth: OccupancyMap, camera_xy: np.ndarray, yaw: float) -> np.ndarray:
         """Scan the true world from the camera; world (K, 2) centres of newly seen obstacle cells."""
@@ -107,14 +113,17 @@ class Costmap:
             self.rays,
             self._rows,
             self._cols,
+            self.sensed[i, :h, :w],
         )
         if marked or cleared:
             self.dirty[i] = True
         k = min(marked, self._rows.size)
         return truth.cell_to_world(self._rows[:k], self._cols[:k])
 
-    def sense_near(self, i: int, truth: OccupancyMap, xy: np.ndarray, radius: float) -> None:
+    def sense_near(self, i: int, truth: OccupancyMap, xy: np.ndarray, radius: float) -> np.ndarray:
         """Copy the true cells within ``radius`` of the robot's centre (its proximity ring).
+
+        Returns the world (K, 2) centres of obstacle cells it newly marks (like ``observe``).
 
         The camera never sees the ground under and beside the robot; without this a map
         object drawn where the robot stands (a misplaced one) pins it in place, and it could
@@ -126,14 +135,18 @@ class Costmap:
         h, w = truth.shape
         r0, r1, c0, c1 = max(0, r - k), min(h, r + k + 1), max(0, c - k), min(w, c + k + 1)
         if r1 <= r0 or c1 <= c0:
-            return
+            return np.zeros((0, 2))
         rr, cc = np.mgrid[r0:r1, c0:c1]
         disc = (rr - r) ** 2 + (cc - c) ** 2 <= k * k
         grid = self.grids[i, :h, :w].numpy()
         window, seen = grid[r0:r1, c0:c1], truth.occupied[r0:r1, c0:c1]
+        self.sensed[i, r0:r1, c0:c1] |= disc
+        new = disc & seen & ~window
         if (window[disc] != seen[disc]).any():
             window[disc] = seen[disc]
             self.dirty[i] = True
+        nr, nc = np.nonzero(new)
+        return truth.cell_to_world(nr + r0, nc + c0)
 
     def current(self, i: int, template: OccupancyMap) -> OccupancyMap:
         """Env ``i``'s believed map with an up-to-date SDF (recomputed only if it changed)."""
@@ -148,3 +161,21 @@ class Costmap:
         self.maps[i] = omap
         self.dirty[i] = False
         return omap
+
+    def optimistic_cost(self, i: int, template: OccupancyMap, inflation: float, penalty: float) -> np.ndarray:
+        """A* costs where only obstacles the robot has sensed are walls; the map's others cost ``penalty``.
+
+        The recovery when the believed map leaves no path (a map object drawn across a
+        doorway or on the goal): the plan crosses as few unconfirmed map cells as it can,
+        and the camera confirms or clears them as the robot turns that way.
+        """
+        h, w = template.shape
+        belief = self.grids[i, :h, :w].numpy()
+        confirmed = belief & self.sensed[i, :h, :w]
+        cost = cost_map(
+            OccupancyMap(confirmed, signed_distance(confirmed, template.resolution), template.origin,
+                         template.resolution),
+            inflation,
+        )  # fmt: skip
+        believed = self.current(i, template)
+        return np.where(believed.sdf < inflation, cost + penalty, cost)
