@@ -1,6 +1,6 @@
 # Two entry points for a fresh machine:
 #   make pipeline   -> creates .venv and runs `compass pipeline` (default preset, one Ray worker per CPU)
-#   make test       -> creates .venv and runs lint, type check and the test suite
+#   make test       -> creates .venv and runs lint, import layers, type check and the test suite
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -22,6 +22,7 @@ pipeline: $(BIN)/compass
 lint: $(BIN)/compass
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/lint-imports --no-cache
 
 typecheck: $(BIN)/compass
 	$(BIN)/mypy

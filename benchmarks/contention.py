@@ -73,8 +73,8 @@ def _il(scale: float) -> float:
 def _eval(scale: float) -> float:
     import torch
 
-    from compass.eval.policies import BasePolicy
     from compass.models.world_model import BaseNavigator, WorldModelCfg
+    from compass.policies.closed_loop import BasePolicy
     from compass.sim.camera import CameraCfg
     from compass.sim.env import NavVecEnv, SimCfg
 

@@ -15,7 +15,7 @@ import os
 import time
 
 from compass.eval.evaluate import evaluate_scene
-from compass.eval.policies import policy_factory
+from compass.policies.closed_loop import policy_factory
 from compass.presets import get_preset
 from compass.sim.camera import CameraCfg
 

@@ -66,8 +66,8 @@ def worker(backend: str, model: str, steps: int, warmup: int) -> dict:
         import torch
 
         torch.set_num_threads(1)
-        from compass.export import build_step
-        from compass.train.checkpoint import resolve_checkpoint
+        from compass.policies.runs import resolve_checkpoint
+        from compass.policies.steps import build_step
 
         kind = resolve_checkpoint(model)[1].get("kind")  # a generalist is built for one robot
         step, info = build_step(model, "g1" if kind == "generalist" else None)
@@ -137,7 +137,7 @@ def _untrained_runs(out_dir: Path) -> dict[str, str]:
     from compass.config import to_dict
     from compass.models.generalist import Generalist, GeneralistCfg
     from compass.models.world_model import BaseNavigator
-    from compass.train.checkpoint import save_checkpoint
+    from compass.policies.runs import save_checkpoint
     from compass.train.distill import DistillCfg
     from compass.train.il import ILCfg
 

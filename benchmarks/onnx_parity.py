@@ -16,8 +16,8 @@ from pathlib import Path
 import torch
 
 from compass.eval.play import NavigatorPolicy
-from compass.eval.policies import policy_factory
 from compass.export import export_onnx
+from compass.policies.closed_loop import policy_factory
 from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv, SimCfg
 

@@ -21,7 +21,7 @@ from PIL import Image
 from compass.cli import main
 from compass.config import to_dict
 from compass.models.world_model import BaseNavigator
-from compass.train.checkpoint import save_checkpoint
+from compass.policies.runs import save_checkpoint
 from compass.train.il import ILCfg
 from test_stage1 import TINY
 

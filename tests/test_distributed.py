@@ -8,7 +8,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from compass.train.checkpoint import latest_checkpoint, read_meta
+from compass.policies.runs import latest_checkpoint, read_meta
 from compass.train.distributed import RANK_SEED_STRIDE, Rank, launch
 from compass.train.residual_rl import ResidualPPOCfg, train_residual
 

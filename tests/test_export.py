@@ -21,9 +21,10 @@ from compass.config import ConfigError
 from compass.data.specialists import SpecialistRecordCfg, record_specialist
 from compass.eval.evaluate import evaluate_scene
 from compass.eval.play import NavigatorPolicy
-from compass.eval.policies import policy_factory
-from compass.export import build_step, example_inputs, export_onnx, write_onnx
+from compass.export import export_onnx, write_onnx
 from compass.models.world_model import WorldState
+from compass.policies.closed_loop import policy_factory
+from compass.policies.steps import build_step, example_inputs
 from compass.runtime import Navigator, Status
 from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv, SimCfg

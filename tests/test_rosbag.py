@@ -19,8 +19,8 @@ from compass.data.rosbag import (
 )
 from compass.export import export_onnx
 from compass.models.world_model import BaseNavigator
+from compass.policies.runs import save_checkpoint
 from compass.runtime.messages import Odometry, OdometryBuffer, image_to_rgb
-from compass.train.checkpoint import save_checkpoint
 from compass.train.il import ILCfg
 from test_stage1 import TINY
 

@@ -10,12 +10,13 @@ import torch
 
 from compass.data.demos import DatasetError, RecordCfg, load_demos, record_demos
 from compass.eval.evaluate import PolicyView, evaluate_scene, weighted_travel_time
-from compass.eval.policies import BasePolicy, TeacherPolicy
 from compass.models.world_model import BaseNavigator, WorldModelCfg, balanced_kl
+from compass.policies.closed_loop import BasePolicy, TeacherPolicy
+from compass.policies.loading import load_base_policy
+from compass.policies.runs import latest_checkpoint, load_checkpoint, save_checkpoint
 from compass.sim.env import POLICY_KEYS
 from compass.teacher.controller import Teacher
-from compass.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from compass.train.il import ILCfg, SequenceData, load_base_policy, sequence_losses, train_il
+from compass.train.il import ILCfg, SequenceData, sequence_losses, train_il
 from conftest import make_env, write_scene
 
 TINY = WorldModelCfg(

@@ -6,13 +6,13 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from compass.policies.loading import load_base_policy, load_specialist
+from compass.policies.runs import latest_checkpoint, read_meta
 from compass.presets import get_preset
 from compass.sim.camera import CameraCfg
 from compass.sim.env import SimCfg
-from compass.train.checkpoint import latest_checkpoint, read_meta
-from compass.train.il import load_base_policy
 from compass.train.residual_env import ResidualNavEnv
-from compass.train.residual_rl import ResidualPPOCfg, build_models, load_specialist, make_ppo, train_residual
+from compass.train.residual_rl import ResidualPPOCfg, build_models, make_ppo, train_residual
 from conftest import write_scene
 
 
@@ -114,7 +114,8 @@ def test_resume_restores_weights_optimizer_and_iteration(base_run, open_scene, t
     step_values = {float(v) for k, v in opt.items() if k.endswith(".step")}
     assert step_values == {3 * cfg.num_learning_epochs * cfg.num_mini_batches}, step_values
     spec3 = load_specialist(out)
-    assert dataclasses.replace(spec3.cfg, iterations=2) == spec2.cfg
+    assert {**meta3["config"], "iterations": 2} == meta2["config"]
+    assert spec3.cfg == spec2.cfg
 
 
 def test_ppo_raises_the_return_on_a_trivial_open_scene(base_run, tmp_path):

@@ -8,7 +8,6 @@ import yaml
 
 from compass.data.specialists import SpecialistRecordCfg, load_specialist_data, record_specialist
 from compass.eval.evaluate import evaluate_scene
-from compass.eval.policies import policy_factory
 from compass.models.generalist import (
     ONEHOT_DIM,
     PHYSICAL_DIM,
@@ -17,9 +16,11 @@ from compass.models.generalist import (
     onehot_embedding,
     physical_embedding,
 )
+from compass.policies.closed_loop import policy_factory
+from compass.policies.loading import load_generalist
 from compass.sim.camera import CameraCfg
 from compass.sim.embodiments import get_embodiment
-from compass.train.distill import DistillCfg, load_generalist, train_distill
+from compass.train.distill import DistillCfg, train_distill
 from compass.train.residual_rl import ResidualPPOCfg, train_residual
 
 

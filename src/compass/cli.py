@@ -320,7 +320,7 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
 
     torchrun = distributed.from_environment()
     if args.nproc > 1 and torchrun is None:
-        from compass.train.checkpoint import resolve_checkpoint
+        from compass.policies.runs import resolve_checkpoint
 
         resolve_checkpoint(
             args.base, "base", "train it with `compass train il`"
@@ -360,7 +360,7 @@ def cmd_distill(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     """``compass eval``: closed-loop SR / WTT per scene family, JSON result file."""
     from compass.eval.evaluate import evaluate, format_table
-    from compass.eval.policies import policy_factory
+    from compass.policies.closed_loop import policy_factory
 
     name, factory = policy_factory(args.policy)
     scenes = [s for s in args.scenes.split(",") if s]

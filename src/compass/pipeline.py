@@ -22,12 +22,12 @@ from compass.data.demos import RecordCfg, load_demos, record_demos
 from compass.data.specialists import load_specialist_data, record_specialist
 from compass.eval.benchmark import write_benchmark
 from compass.eval.evaluate import format_table, write_trials_csv
-from compass.eval.policies import policy_factory
 from compass.jobs import Job, Workers, resolve, run_jobs
+from compass.policies.closed_loop import policy_factory
+from compass.policies.runs import latest_checkpoint, read_meta
 from compass.presets import PipelineCfg
 from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
-from compass.train.checkpoint import latest_checkpoint, read_meta
 from compass.train.distill import DistillCfg, train_distill
 from compass.train.il import train_il
 from compass.train.residual_rl import train_residual

@@ -192,7 +192,7 @@ def record_sim_bag(
     import torch
 
     from compass.eval.play import NavigatorPolicy, model_camera
-    from compass.eval.policies import TeacherPolicy
+    from compass.policies.closed_loop import TeacherPolicy
     from compass.sim.camera import CameraCfg
     from compass.sim.env import NavVecEnv, SimCfg
     from compass.sim.locomotion import integrate_pose

@@ -18,9 +18,13 @@ from typing import Any
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 
 from compass.data.episodes import EpisodeWriter, Fields, read_validated
-from compass.train.residual_env import ResidualNavEnv
+from compass.policies.closed_loop import BasePolicy
+from compass.policies.compose import compose, residual_input
+from compass.policies.loading import load_specialist
+from compass.sim.env import NavVecEnv, SimCfg
 
 
 @dataclass(frozen=True)
@@ -61,9 +65,6 @@ def record_specialist(
     progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Roll out a specialist (deterministic mean) and write its episodes (resumable)."""
-    from compass.sim.env import SimCfg
-    from compass.train.residual_rl import load_specialist
-
     spec = load_specialist(run_dir)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -93,19 +94,26 @@ def record_specialist(
             final_observation=False,
             route=spec.cfg.route,
         )
-        env = ResidualNavEnv(sim, spec.base, residual=spec.cfg.residual)
+        env = NavVecEnv(sim)
+        base = BasePolicy(spec.base, env.num_envs)
         n = env.num_envs
         buffers: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n)]
         with torch.inference_mode():
+            obs, _ = env.reset()
+            stepped = base.step(obs)
             while writer.episodes < cfg.episodes:
-                obs = env.get_observations()
-                residual = spec.actor(obs)
-                spec.actor(obs, stochastic_output=True)
+                p_hat = TensorDict(
+                    {"policy": residual_input(stepped.policy_state, obs["goal_heading"])}, batch_size=[n]
+                )
+                residual = spec.actor(p_hat)
+                spec.actor(p_hat, stochastic_output=True)
                 std = spec.actor.output_std
-                action = env.composite_action(residual)
-                step = {"p_hat": obs["policy"].numpy(), "action": action.numpy(), "action_std": std.numpy()}
-                _, _, dones, extras = env.step(residual)
-                info = extras["infos"]
+                action = compose(stepped.action, residual, spec.cfg.residual)
+                step = {"p_hat": p_hat["policy"].numpy(), "action": action.numpy(), "action_std": std.numpy()}
+                obs, _, term, trunc, info = env.step(action)
+                dones = term | trunc
+                base.reset(dones)
+                stepped = base.step(obs)
                 for i in range(n):
                     buffers[i].append({k: v[i].copy() for k, v in step.items()})
                     if not bool(dones[i]):
@@ -119,7 +127,7 @@ def record_specialist(
                         if progress is not None:
                             progress(writer.episodes, cfg.episodes)
                     buffers[i] = []
-        env.sim.close()
+        env.close()
     finally:
         writer.close()
     return out

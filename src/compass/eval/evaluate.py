@@ -15,32 +15,17 @@ import json
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import torch
 
+from compass.policies.closed_loop import Policy
 from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
 from compass.sim.env import POLICY_KEYS, NavVecEnv, SimCfg
 
 PAPER_TRIALS = 640
-
-
-class Policy(Protocol):
-    """A closed-loop controller for a batch of envs."""
-
-    def reset(self, mask: torch.Tensor) -> None:
-        """Forget the recurrent state of envs where ``mask`` (N,) is True."""
-        ...
-
-    def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """(N, 3) commands from the robot-side observations.
-
-        A policy may also take ``ids`` (a 1-D tensor of env indices): then it needs to
-        compute only those rows (the others' commands are ignored and their state kept).
-        """
-        ...
 
 
 def cell_label(embodiment: str, scene: str) -> str:

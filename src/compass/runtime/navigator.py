@@ -13,12 +13,12 @@ from typing import Any
 
 import numpy as np
 
+from compass.interface import FORMAT
 from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.sim.route import advance, path_segments, straight_route
 
 __all__ = ["FORMAT", "MAX_POSITION_M", "Command", "ModelInfo", "Navigator", "Status", "straight_route"]
 
-FORMAT = "compass-nav/onnx-1"
 MAX_POSITION_M = 1.0e4
 """Poses farther than this from the frame origin are treated as corrupt."""
 

@@ -12,24 +12,21 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from compass.config import ConfigError, from_dict, save_yaml, to_dict
+from compass.config import ConfigError, save_yaml, to_dict
 from compass.data.specialists import load_specialist_data
 from compass.models.generalist import (
     Generalist,
     GeneralistCfg,
     gaussian_kl,
-    onehot_embedding,
-    physical_embedding,
 )
-from compass.progress import progress_bar
-from compass.sim.embodiments import Embodiment, get_embodiment
-from compass.train.checkpoint import (
+from compass.policies.loading import embedding_for
+from compass.policies.runs import (
     latest_checkpoint,
-    load_checkpoint,
     read_meta,
-    resolve_checkpoint,
     save_checkpoint,
 )
+from compass.progress import progress_bar
+from compass.sim.embodiments import get_embodiment
 
 CANONICAL_ORDER = ("carter", "h1", "g1", "spot")
 
@@ -55,16 +52,6 @@ class DistillCfg:
             raise ValueError(f"loss must be 'kl' or 'mse', got '{self.loss}'")
         if self.data not in ("all", "good"):
             raise ValueError(f"data must be 'all' or 'good', got '{self.data}'")
-
-
-def embedding_for(emb: Embodiment, kind: str, trained: list[str]) -> torch.Tensor:
-    """The embedding of a robot given the trained robots (an unseen one: nearest one-hot slot)."""
-    from compass.models.generalist import nearest_trained
-
-    if kind == "physical":
-        return physical_embedding(emb)
-    nearest = nearest_trained(emb, [get_embodiment(t) for t in trained])
-    return onehot_embedding(emb.name, trained, nearest=nearest)
 
 
 def train_distill(
@@ -133,24 +120,3 @@ def train_distill(
     save_yaml({"distill": cfg, "data": str(data_dir)}, out_dir / "config.yaml")
     save_checkpoint(out_dir, cfg.steps, model, opt, meta)
     return out_dir
-
-
-@dataclass
-class LoadedGeneralist:
-    """A generalist with what it needs at run time."""
-
-    model: Generalist
-    cfg: DistillCfg
-    trained: list[str]
-    base_path: str
-
-
-def load_generalist(run_dir: str | Path) -> LoadedGeneralist:
-    """Load a distilled generalist."""
-    ckpt, meta = resolve_checkpoint(run_dir, "generalist", "train it with `compass distill`")
-    cfg = from_dict(DistillCfg, meta["config"])
-    model = Generalist(
-        GeneralistCfg(input_dim=int(meta["input_dim"]), embedding=cfg.embedding, hidden=cfg.hidden)
-    )
-    load_checkpoint(ckpt, model)
-    return LoadedGeneralist(model.eval(), cfg, list(meta["trained"]), str(meta["base"]))

@@ -21,9 +21,9 @@ from torch.utils.tensorboard import SummaryWriter
 from compass.config import save_yaml, to_dict
 from compass.data.demos import load_demos
 from compass.models.world_model import BaseNavigator, WorldModelCfg, balanced_kl, semantic_loss
+from compass.policies.runs import latest_checkpoint, load_checkpoint, save_checkpoint
 from compass.progress import progress_bar
 from compass.sim.semantics import NUM_CLASSES
-from compass.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 
 IL_FIELDS = (
     "rgb",
@@ -288,15 +288,3 @@ def _plain(attrs: dict[str, Any]) -> dict[str, Any]:
     for k, v in attrs.items():
         out[k] = v.item() if hasattr(v, "item") else (v.decode() if isinstance(v, bytes) else v)
     return out
-
-
-def load_base_policy(run_dir: str | Path) -> BaseNavigator:
-    """The trained base navigator of a run folder (or a checkpoint folder), in eval mode."""
-    from compass.config import from_dict
-    from compass.train.checkpoint import resolve_checkpoint
-
-    ckpt, meta = resolve_checkpoint(run_dir, "base", "train it with `compass train il`")
-    cfg = from_dict(ILCfg, meta["config"])
-    model = BaseNavigator(cfg.model)
-    load_checkpoint(ckpt, model)
-    return model.eval()

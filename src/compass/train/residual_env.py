@@ -16,6 +16,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from compass.models.world_model import BaseNavigator, WorldState
+from compass.policies.compose import compose, residual_input
 from compass.sim.env import NavVecEnv, SimCfg
 
 
@@ -54,7 +55,7 @@ class ResidualNavEnv(VecEnv):
     def get_observations(self) -> TensorDict:
         """Current observation groups: ``policy`` = p_hat (N, P + 2), ``depth`` if enabled."""
         groups: dict[str, torch.Tensor] = {
-            "policy": torch.cat([self.policy_state, self._obs["goal_heading"]], -1)
+            "policy": residual_input(self.policy_state, self._obs["goal_heading"])
         }
         if self.depth:
             groups["depth"] = self._obs["depth"]
@@ -62,7 +63,7 @@ class ResidualNavEnv(VecEnv):
 
     def composite_action(self, residual_action: torch.Tensor) -> torch.Tensor:
         """What the simulator receives for a residual action."""
-        return self.base_action + residual_action if self.residual else residual_action
+        return compose(self.base_action, residual_action, self.residual)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
         """Apply a_base + a_res; returns next observations, rewards, dones, extras."""

@@ -21,15 +21,15 @@ from rsl_rl.storage import RolloutStorage
 from torch import nn
 from torch.utils.tensorboard import SummaryWriter
 
-from compass.config import from_dict, save_yaml, to_dict
+from compass.config import save_yaml, to_dict
 from compass.models.residual import DepthCritic, ResidualActor
 from compass.models.world_model import BaseNavigator
+from compass.policies.loading import load_base_policy
+from compass.policies.runs import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
 from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
 from compass.sim.env import SimCfg
-from compass.train.checkpoint import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
 from compass.train.distributed import Rank, check_in_sync
-from compass.train.il import load_base_policy
 from compass.train.residual_env import ResidualNavEnv
 
 
@@ -313,31 +313,3 @@ def train_residual(
     env.sim.close()
     check_in_sync(holder, rank)
     return out_dir
-
-
-@dataclass
-class Specialist:
-    """A loaded specialist: frozen base + residual actor (deterministic mean at eval)."""
-
-    base: BaseNavigator
-    actor: ResidualActor
-    cfg: ResidualPPOCfg
-    camera: CameraCfg
-
-
-def load_specialist(run_dir: str | Path) -> Specialist:
-    """Load a residual-RL run (its base is loaded from the path recorded in the checkpoint)."""
-    ckpt, meta = resolve_checkpoint(run_dir, "residual", "train it with `compass train rl`")
-    cfg = from_dict(ResidualPPOCfg, meta["config"])
-    camera = from_dict(CameraCfg, meta["camera"])
-    base = load_base_policy(meta["base"])
-    env = ResidualNavEnv(
-        SimCfg(num_envs=1, embodiment=cfg.embodiment, scene="office", pool_size=1, camera=camera, seed=0),
-        base,
-        residual=cfg.residual,
-        depth=cfg.depth_critic,
-    )
-    actor, critic = build_models(env, base, cfg)
-    env.sim.close()
-    load_checkpoint(ckpt, ActorCritic(actor, critic))
-    return Specialist(base.eval(), actor.eval(), cfg, camera)

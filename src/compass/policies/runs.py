@@ -1,4 +1,4 @@
-"""Checkpoints: safetensors weights (model, optimizer, RNG) + JSON metadata, written atomically.
+"""Run folders: safetensors weights (model, optimizer, RNG) + JSON metadata, written atomically.
 
 Layout of a run folder::
 
@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -140,18 +142,33 @@ def load_checkpoint(
     """Load weights (and optimizer / RNG state) from a checkpoint folder; returns (meta, extras)."""
     ckpt = Path(ckpt)
     meta = read_meta(ckpt)
-    try:
+    with _readable(ckpt):
         model.load_state_dict(load_file(str(ckpt / "model.safetensors")))
         extra = load_file(str(ckpt / "extra.safetensors")) if (ckpt / "extra.safetensors").is_file() else {}
         if optimizer is not None:
             tensors = load_file(str(ckpt / "optimizer.safetensors"))
             optimizer.load_state_dict(_unflatten_optimizer(tensors, meta["optimizer"]))
+    if restore_rng and "torch_rng" in extra:
+        torch.set_rng_state(extra["torch_rng"])
+    return meta, extra
+
+
+def load_weights(ckpt: str | Path, model: nn.Module, prefix: str = "") -> None:
+    """Load the weights under ``prefix`` (e.g. ``actor.`` of an actor-critic) into ``model``."""
+    ckpt = Path(ckpt)
+    with _readable(ckpt):
+        weights = load_file(str(ckpt / "model.safetensors"))
+        model.load_state_dict({k[len(prefix) :]: v for k, v in weights.items() if k.startswith(prefix)})
+
+
+@contextmanager
+def _readable(ckpt: Path) -> Iterator[None]:
+    """Unreadable weights -> one ``CheckpointError`` naming the checkpoint."""
+    try:
+        yield
     except SafetensorError as err:
         raise CheckpointError(
             f"{ckpt}: a weights file is truncated or corrupt ({str(err).splitlines()[0]})"
         ) from err
     except (OSError, RuntimeError, KeyError) as err:
         raise CheckpointError(f"{ckpt}: cannot load checkpoint ({str(err).splitlines()[0]})") from err
-    if restore_rng and "torch_rng" in extra:
-        torch.set_rng_state(extra["torch_rng"])
-    return meta, extra

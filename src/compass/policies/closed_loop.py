@@ -1,22 +1,41 @@
-"""Policies that ``evaluate`` can run: the trained base navigator and the teacher."""
+"""Closed-loop policies over a batch of simulated robots: what evaluation, recording and videos run.
+
+``Policy`` is the protocol; ``BasePolicy`` keeps the world model's recurrent state per env,
+``SpecialistPolicy`` and ``GeneralistPolicy`` add the residual actor or the generalist on
+p_hat (``compose``), and ``TeacherPolicy`` wraps the classical teacher. ``policy_factory``
+turns ``teacher`` or any run folder into a name and a per-env-batch constructor.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import torch
 from tensordict import TensorDict
 
-from compass.eval.evaluate import Policy
 from compass.models.world_model import BaseNavigator, StepOutput, WorldState
+from compass.policies.compose import compose, residual_input
+from compass.policies.loading import LoadedGeneralist, Specialist, embedding_for, load
+from compass.sim.embodiments import Embodiment
 from compass.sim.env import NavVecEnv
 from compass.teacher.controller import Teacher
 
-if TYPE_CHECKING:
-    from compass.sim.embodiments import Embodiment
-    from compass.train.distill import LoadedGeneralist
-    from compass.train.residual_rl import Specialist
+
+class Policy(Protocol):
+    """A closed-loop controller for a batch of envs."""
+
+    def reset(self, mask: torch.Tensor) -> None:
+        """Forget the recurrent state of envs where ``mask`` (N,) is True."""
+        ...
+
+    def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """(N, 3) commands from the robot-side observations.
+
+        A policy may also take ``ids`` (a 1-D tensor of env indices): then it needs to
+        compute only those rows (the others' commands are ignored and their state kept).
+        """
+        ...
 
 
 class BasePolicy:
@@ -63,8 +82,7 @@ def _scatter(rows: torch.Tensor, ids: torch.Tensor | None, n: int) -> torch.Tens
 
 
 def _p_hat(out: StepOutput, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None) -> torch.Tensor:
-    heading = obs["goal_heading"] if ids is None else obs["goal_heading"][ids]
-    return torch.cat([out.policy_state, heading], -1)
+    return residual_input(out.policy_state, obs["goal_heading"] if ids is None else obs["goal_heading"][ids])
 
 
 class SpecialistPolicy:
@@ -85,8 +103,7 @@ class SpecialistPolicy:
         out = self.base.step(obs, ids)
         p_hat = _p_hat(out, obs, ids)
         residual = self.actor(TensorDict({"policy": p_hat}, batch_size=[p_hat.shape[0]]))
-        action = out.action + residual if self.residual else residual
-        return _scatter(action, ids, self.base.state.h.shape[0])
+        return _scatter(compose(out.action, residual, self.residual), ids, self.base.state.h.shape[0])
 
 
 class GeneralistPolicy:
@@ -95,8 +112,6 @@ class GeneralistPolicy:
     def __init__(
         self, generalist: LoadedGeneralist, base: BaseNavigator, embodiment: Embodiment, num_envs: int
     ):
-        from compass.train.distill import embedding_for
-
         self.base = BasePolicy(base, num_envs)
         self.model = generalist.model
         self.embedding = embedding_for(embodiment, generalist.cfg.embedding, generalist.trained)
@@ -128,31 +143,15 @@ class TeacherPolicy:
 
 
 def policy_factory(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy]]:
-    """``teacher``, a base-policy run folder or a specialist run folder -> (name, factory)."""
+    """``teacher`` or any trained run folder -> (name, factory of a policy for an env batch)."""
     if spec == "teacher":
         return "teacher", TeacherPolicy
-
-    from compass.train.checkpoint import CheckpointError, resolve_checkpoint
-
-    ckpt, meta = resolve_checkpoint(spec, hint="a run folder, or 'teacher'")
-    kind = meta.get("kind")
-    if kind == "base":
-        from compass.train.il import load_base_policy
-
-        model = load_base_policy(spec)
-        return "base", lambda env: BasePolicy(model, env.num_envs)
-    if kind == "residual":
-        from compass.train.residual_rl import load_specialist
-
-        specialist = load_specialist(spec)
-        name = "specialist" if specialist.cfg.residual else "scratch"
-        return name, lambda env: SpecialistPolicy(specialist, env.num_envs)
-    if kind == "generalist":
-        from compass.train.distill import load_generalist
-        from compass.train.il import load_base_policy
-
-        generalist = load_generalist(spec)
-        base = load_base_policy(generalist.base_path)
-        name = f"generalist-{generalist.cfg.embedding}"
-        return name, lambda env: GeneralistPolicy(generalist, base, env.embodiment, env.num_envs)
-    raise CheckpointError(f"{ckpt}: unknown checkpoint kind {kind!r}")
+    loaded = load(spec, hint="a run folder, or 'teacher'")
+    if loaded.specialist is not None:
+        specialist = loaded.specialist
+        return loaded.name, lambda env: SpecialistPolicy(specialist, env.num_envs)
+    if loaded.generalist is not None:
+        generalist, base = loaded.generalist, loaded.base
+        return loaded.name, lambda env: GeneralistPolicy(generalist, base, env.embodiment, env.num_envs)
+    model = loaded.base
+    return loaded.name, lambda env: BasePolicy(model, env.num_envs)

@@ -1,0 +1,154 @@
+"""``load(run_dir)``: any trained run folder as the models it holds, from its metadata alone.
+
+Every checkpoint's ``meta.json`` says its ``kind`` and carries the config it was trained
+with as plain JSON; loading reads only what builds the networks (the world model's sizes,
+whether the actor is residual, the generalist's input size and embedding), so it needs no
+training config class and no simulator. The residual actor is restored from the actor's
+half of the specialist's weights (the critic is not needed to act).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, cast
+
+import torch
+from tensordict import TensorDict
+
+from compass.config import from_dict
+from compass.models.generalist import (
+    Generalist,
+    GeneralistCfg,
+    nearest_trained,
+    onehot_embedding,
+    physical_embedding,
+)
+from compass.models.residual import ResidualActor
+from compass.models.world_model import BaseNavigator, WorldModelCfg
+from compass.policies.runs import CheckpointError, load_checkpoint, load_weights, resolve_checkpoint
+from compass.sim.camera import CameraCfg
+from compass.sim.embodiments import Embodiment, get_embodiment
+
+KINDS = ("base", "residual", "generalist")
+"""Checkpoint kinds: the IL base, a residual-RL specialist (or RL from scratch), a generalist."""
+
+
+def load_base_policy(run_dir: str | Path) -> BaseNavigator:
+    """The trained base navigator of a run folder (or a checkpoint folder), in eval mode."""
+    ckpt, meta = resolve_checkpoint(run_dir, "base", "train it with `compass train il`")
+    model = BaseNavigator(from_dict(WorldModelCfg, meta["config"]["model"]))
+    load_checkpoint(ckpt, model)
+    return model.eval()
+
+
+@dataclass(frozen=True)
+class SpecialistSpec:
+    """What a specialist run says about itself (from its training config)."""
+
+    embodiment: str
+    residual: bool
+    """a_base + a_res (True) or a_res alone (RL from scratch)."""
+    route: Literal["planned", "oracle", "straight"]
+    """The route it was trained on (``SimCfg.route``)."""
+
+
+@dataclass
+class Specialist:
+    """A loaded specialist: frozen base + residual actor (deterministic mean at eval)."""
+
+    base: BaseNavigator
+    actor: ResidualActor
+    cfg: SpecialistSpec
+    camera: CameraCfg
+
+
+def residual_actor(base: BaseNavigator, residual: bool, init_std: float = 0.1) -> ResidualActor:
+    """A residual actor for ``base`` (p_hat of size policy_dim + 2), untrained."""
+    obs = TensorDict({"policy": torch.zeros(1, base.cfg.policy_dim + 2)}, batch_size=[1])
+    return ResidualActor(
+        obs, {"actor": ["policy"]}, "actor", 3, base, init_std=init_std, zero_last_layer=residual
+    )
+
+
+def load_specialist(run_dir: str | Path) -> Specialist:
+    """Load a residual-RL run (its base is loaded from the path recorded in the checkpoint)."""
+    ckpt, meta = resolve_checkpoint(run_dir, "residual", "train it with `compass train rl`")
+    config: dict[str, Any] = meta["config"]
+    spec = SpecialistSpec(
+        embodiment=str(config["embodiment"]),
+        residual=bool(config.get("residual", True)),
+        route=cast(Literal["planned", "oracle", "straight"], str(config.get("route", "planned"))),
+    )
+    base = load_base_policy(meta["base"])
+    actor = residual_actor(base, spec.residual)
+    load_weights(ckpt, actor, prefix="actor.")
+    return Specialist(base.eval(), actor.eval(), spec, from_dict(CameraCfg, meta["camera"]))
+
+
+@dataclass(frozen=True)
+class GeneralistSpec:
+    """What a generalist run says about itself."""
+
+    embedding: str
+    """``physical`` or ``onehot``."""
+    hidden: tuple[int, ...]
+
+
+@dataclass
+class LoadedGeneralist:
+    """A generalist with what it needs at run time."""
+
+    model: Generalist
+    cfg: GeneralistSpec
+    trained: list[str]
+    base_path: str
+
+
+def load_generalist(run_dir: str | Path) -> LoadedGeneralist:
+    """Load a distilled generalist."""
+    ckpt, meta = resolve_checkpoint(run_dir, "generalist", "train it with `compass distill`")
+    spec = GeneralistSpec(str(meta["config"]["embedding"]), tuple(int(h) for h in meta["config"]["hidden"]))
+    model = Generalist(
+        GeneralistCfg(input_dim=int(meta["input_dim"]), embedding=spec.embedding, hidden=spec.hidden)
+    )
+    load_checkpoint(ckpt, model)
+    return LoadedGeneralist(model.eval(), spec, list(meta["trained"]), str(meta["base"]))
+
+
+def embedding_for(emb: Embodiment, kind: str, trained: list[str]) -> torch.Tensor:
+    """The embedding of a robot given the trained robots (an unseen one: nearest one-hot slot)."""
+    if kind == "physical":
+        return physical_embedding(emb)
+    nearest = nearest_trained(emb, [get_embodiment(t) for t in trained])
+    return onehot_embedding(emb.name, trained, nearest=nearest)
+
+
+@dataclass
+class LoadedPolicy:
+    """A run folder's models: ``base`` always; ``specialist`` or ``generalist`` by kind."""
+
+    kind: str
+    name: str
+    """How reports call it: base, specialist, scratch, generalist-physical, generalist-onehot."""
+    base: BaseNavigator
+    specialist: Specialist | None = None
+    generalist: LoadedGeneralist | None = None
+
+
+def load(run_dir: str | Path, hint: str = "a base, specialist or generalist run folder") -> LoadedPolicy:
+    """Any trained run folder (or checkpoint folder), by the kind its metadata names."""
+    ckpt, meta = resolve_checkpoint(run_dir, hint=hint)
+    kind = meta.get("kind")
+    if kind == "base":
+        return LoadedPolicy("base", "base", load_base_policy(run_dir))
+    if kind == "residual":
+        spec = load_specialist(run_dir)
+        return LoadedPolicy(
+            "residual", "specialist" if spec.cfg.residual else "scratch", spec.base, specialist=spec
+        )
+    if kind == "generalist":
+        gen = load_generalist(run_dir)
+        name = f"generalist-{gen.cfg.embedding}"
+        return LoadedPolicy("generalist", name, load_base_policy(gen.base_path), generalist=gen)
+    raise CheckpointError(f"{ckpt}: unknown checkpoint kind {kind!r}")
