@@ -50,6 +50,7 @@ def _demos(scale: float) -> float:
 def _il(scale: float) -> float:
     import torch
 
+    from compass import threads
     from compass.models.world_model import BaseNavigator, WorldModelCfg
     from compass.train.il import ILCfg, sequence_losses
     from il_throughput import random_batch  # benchmarks/, next to this script
@@ -63,6 +64,7 @@ def _il(scale: float) -> float:
     for i in range(steps + 2):
         if i == 2:
             t0 = time.perf_counter()
+        threads.adapt()  # as compass.train.il.train_il does each step
         loss = sequence_losses(model, batch, cfg)["total"]
         opt.zero_grad()
         loss.backward()

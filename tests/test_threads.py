@@ -37,3 +37,44 @@ def test_configure_sizes_every_pool_and_restores(monkeypatch):
 def test_the_cpus_are_the_affinity_mask_and_waiting_threads_sleep():
     assert threads.available_cpus() == len(os.sched_getaffinity(0))
     assert os.environ["OMP_WAIT_POLICY"]  # set when compass was imported (PASSIVE unless the user chose)
+
+
+def test_adapt_gives_torch_threads_up_to_other_running_work_unless_the_count_is_fixed(monkeypatch):
+    before = torch.get_num_threads()
+    try:
+        monkeypatch.delenv(threads.ENV_VAR, raising=False)
+        monkeypatch.setattr(threads, "available_cpus", lambda: 4)
+        assert threads.configure() == 4 and torch.get_num_threads() == 4
+        busy = {"others": 1}
+        monkeypatch.setattr(threads, "runnable_elsewhere", lambda reads=5: busy["others"])
+        threads._checked_at = -float("inf")
+        assert threads.adapt() == 3 and torch.get_num_threads() == 3  # one CPU is taken elsewhere
+        busy["others"] = 3
+        assert threads.adapt() == 3  # looked less than ADAPT_EVERY_S ago: unchanged
+        threads._checked_at = -float("inf")
+        assert threads.adapt() == 1 and torch.get_num_threads() == 1  # never below one
+        busy["others"] = 0
+        threads._checked_at = -float("inf")
+        assert threads.adapt() == 4 and torch.get_num_threads() == 4  # the machine is free again
+        threads.configure(4)  # --threads 4: the user fixed it
+        busy["others"] = 2
+        threads._checked_at = -float("inf")
+        assert threads.adapt() == 4 and torch.get_num_threads() == 4
+    finally:
+        torch.set_num_threads(before)
+        threads._configured = None
+        threads._fixed = False
+
+
+def test_runnable_elsewhere_sees_a_busy_process():
+    import subprocess
+    import sys
+    import time
+
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        time.sleep(0.5)
+        assert threads.runnable_elsewhere() >= 1  # the busy loop is always ready to run
+    finally:
+        hog.kill()
+        hog.wait()

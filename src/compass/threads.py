@@ -13,6 +13,11 @@ import os
 
 ENV_VAR = "COMPASS_THREADS"
 _configured: int | None = None
+_fixed = False
+"""The count was set by the user (``--threads`` / ``COMPASS_THREADS``): never adapted."""
+_adapted: int | None = None
+_checked_at = -float("inf")
+ADAPT_EVERY_S = 2.0
 
 
 def available_cpus() -> int:
@@ -41,10 +46,12 @@ def requested_threads(threads: int | None = None) -> int:
 
 def configure(threads: int | None = None) -> int:
     """Size PyTorch's intra-op pool, numba's pool and the ray engine's to ``threads``; returns it."""
-    global _configured
+    global _configured, _fixed, _adapted
     import numba
     import torch
 
+    _fixed = threads is not None or bool(os.environ.get(ENV_VAR, "").strip())
+    _adapted = None
     n = requested_threads(threads)
     torch.set_num_threads(n)
     try:
@@ -64,3 +71,52 @@ def pool_threads() -> int:
 def share(parts: int) -> int:
     """Threads for each of ``parts`` jobs or ranks side by side: an equal share, at least one."""
     return max(1, pool_threads() // parts)
+
+
+def runnable_elsewhere(reads: int = 5) -> int:
+    """Tasks ready to run on this machine besides the caller (``procs_running`` of /proc/stat).
+
+    The median of a few reads 1 ms apart; 0 where /proc/stat cannot be read (not Linux).
+    """
+    import time
+
+    counts = []
+    for k in range(reads):
+        try:
+            with open("/proc/stat", "rb") as f:
+                line = next(ln for ln in f if ln.startswith(b"procs_running"))
+            counts.append(int(line.split()[1]) - 1)
+        except (OSError, StopIteration, ValueError):
+            return 0
+        if k + 1 < reads:
+            time.sleep(0.001)
+    return max(0, sorted(counts)[len(counts) // 2])
+
+
+def adapt() -> int:
+    """Resize PyTorch's pool to the CPUs other running work leaves free; returns its size.
+
+    Long torch loops (IL training, PPO) call this each step; it looks at most every
+    ``ADAPT_EVERY_S``. An OpenMP team of two on a machine where another process holds one
+    of the two cores waits at every barrier for its descheduled half (IL ran 1.5-1.7x slower
+    beside one busy process where a fair share predicts 1.1-1.3x); one thread does not wait.
+    A count the user fixed (``--threads``, ``COMPASS_THREADS``) is kept, so runs with a fixed
+    count stay bit-for-bit reproducible whatever else the machine runs.
+    """
+    global _adapted, _checked_at
+    import time
+
+    import torch
+
+    full = pool_threads()
+    if _fixed or full <= 1:
+        return full
+    now = time.monotonic()
+    if now - _checked_at < ADAPT_EVERY_S:
+        return _adapted if _adapted is not None else full
+    _checked_at = now
+    want = max(1, min(full, available_cpus() - runnable_elsewhere()))
+    if want != torch.get_num_threads():
+        torch.set_num_threads(want)
+    _adapted = want
+    return want

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch.utils.tensorboard import SummaryWriter
 
+from compass import threads
 from compass.config import save_yaml, to_dict
 from compass.data.demos import load_demos
 from compass.models.world_model import BaseNavigator, WorldModelCfg, balanced_kl, semantic_loss
@@ -233,6 +234,7 @@ def train_il(
     )
     t0, frames = time.perf_counter(), 0
     for step in bar:
+        threads.adapt()
         for group in opt.param_groups:
             group["lr"] = lr_at(step, cfg)
         batch = train_data.sample(cfg.batch_size, gen)

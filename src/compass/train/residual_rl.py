@@ -21,6 +21,7 @@ from rsl_rl.storage import RolloutStorage
 from torch import nn
 from torch.utils.tensorboard import SummaryWriter
 
+from compass import threads
 from compass.config import save_yaml, to_dict
 from compass.models.residual import DepthCritic, ResidualActor
 from compass.models.world_model import BaseNavigator
@@ -235,6 +236,7 @@ def train_residual(
     )
     history: list[dict[str, float]] = []
     for it in bar:
+        threads.adapt()
         if cfg.curriculum:
             frac = min(1.0, it / max(1, cfg.curriculum_iterations))
             lo, hi = cfg.goal_distance
