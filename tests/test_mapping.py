@@ -26,6 +26,15 @@ def _corridor(tmp_path: Path, obstacle: bool = True) -> str:
     return write_scene(tmp_path / "corridor.yaml", boxes)
 
 
+def _arrives(env, teacher: Teacher) -> bool:
+    """Drive env 0's episode with the teacher: whether it reaches the goal without a collision."""
+    for _ in range(env.cfg.episode_length):
+        _, _, term, trunc, info = env.step(teacher.act())
+        if bool(term[0] | trunc[0]):
+            return bool(info["success"][0]) and not bool(info["collision"][0])
+    return False
+
+
 def test_an_unmapped_box_blocks_the_robot_but_is_absent_from_the_planners_grid(tmp_path):
     env = make_env(_corridor(tmp_path), render=False, map_mismatch=1.0)
     inst = env.instances[0]
@@ -52,13 +61,7 @@ def test_the_teacher_detours_round_an_unmapped_box_it_sees(tmp_path):
     # because its camera shows the bin on that path
     assert env.planner.plans == 1 and teacher.planner.plans == teacher.replans[0] == 1
     assert np.abs(teacher.paths[0][:, 1] - 6.0).max() > 0.3
-    outcome = None
-    for _ in range(env.cfg.episode_length):
-        _, _, term, trunc, info = env.step(teacher.act())
-        if bool(term[0] | trunc[0]):
-            outcome = info
-            break
-    assert outcome is not None and bool(outcome["success"][0]) and not bool(outcome["collision"][0])
+    assert _arrives(env, teacher)
     assert teacher.replans[0] >= 1  # the camera showed the bin on the path
 
 
@@ -78,14 +81,7 @@ def test_the_teacher_recovers_when_its_map_shows_no_way_through(tmp_path):
     env.place([0], torch.tensor([[2.0, 6.0, 0.0]]), torch.tensor([[10.0, 6.0, 0.0]]), instance=0)
     teacher.update_plans()
     assert teacher.planner.plan_failures >= 1 and teacher.recovering[0]  # no path on the map
-    outcome = None
-    for _ in range(env.cfg.episode_length):
-        _, _, term, trunc, info = env.step(teacher.act())
-        if bool(term[0] | trunc[0]):
-            outcome = info
-            break
-    # the camera showed the corridor open; the teacher planned through it and arrived
-    assert outcome is not None and bool(outcome["success"][0]) and not bool(outcome["collision"][0])
+    assert _arrives(env, teacher)  # the camera showed the corridor open; it planned through it
 
 
 def test_map_mismatch_is_deterministic_by_seed_and_zero_gives_the_true_map():
