@@ -360,3 +360,27 @@ def test_navigator_refuses_a_stamp_far_in_the_future_without_making_it_the_refer
     assert nav.step(rgb, speed, pose, 300.0).status is Status.INVALID_INPUT
     assert nav.step(rgb, speed, pose, 300.1).status is Status.STALE  # state reset, new reference
     assert nav.step(rgb, speed, pose, 300.2).ok
+
+
+def test_load_builds_every_kind_from_its_metadata_without_a_simulator(runs, monkeypatch):
+    """``compass.policies.loading.load``: one entry for every kind; a specialist needs no env."""
+    from safetensors.torch import load_file
+
+    import compass.sim.env
+    from compass.policies.loading import load
+    from compass.policies.runs import latest_checkpoint
+
+    def no_simulator(*args, **kwargs):
+        raise AssertionError("loading a policy built a simulator")
+
+    monkeypatch.setattr(compass.sim.env.NavVecEnv, "__init__", no_simulator)
+    base, spec, gen = load(runs["base"]), load(runs["specialist"]), load(runs["generalist"])
+    assert (base.kind, base.name) == ("base", "base")
+    assert (spec.kind, spec.name) == ("residual", "specialist") and spec.specialist is not None
+    assert spec.specialist.cfg.embodiment == "h1" and spec.specialist.cfg.residual
+    assert (gen.kind, gen.name) == ("generalist", "generalist-physical") and gen.generalist is not None
+    assert gen.generalist.trained == ["h1"]
+    # the actor holds exactly the actor's half of the specialist's stored weights
+    weights = load_file(str(latest_checkpoint(runs["specialist"]) / "model.safetensors"))
+    actor = spec.specialist.actor.state_dict()
+    assert actor and all(torch.equal(v, weights[f"actor.{k}"]) for k, v in actor.items())
