@@ -21,6 +21,7 @@ from compass import __version__, threads
 from compass.config import ConfigError, override
 from compass.sim.camera import CameraCfg
 from compass.sim.env import ROUTE_KINDS, NavVecEnv, SimCfg
+from compass.sim.scenes import EVAL_FAMILIES
 from compass.sim.viz import (
     VIDEO_SUFFIXES,
     Policy,
@@ -599,7 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev = commands.add_parser("eval", help="closed-loop SR / WTT of a policy")
     ev.add_argument("--policy", required=True, help="a run folder, or 'teacher'")
     ev.add_argument("--embodiment", default="carter")
-    ev.add_argument("--scenes", default="warehouse_single_rack,warehouse_multi_rack,office,combined")
+    ev.add_argument("--scenes", default=",".join(EVAL_FAMILIES))
     ev.add_argument("--trials", type=_count(1), default=128)
     ev.add_argument("--num-envs", type=_count(1), default=16)
     ev.add_argument("--seed", type=int, default=1000)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from compass.config import ConfigError
 from compass.data.demos import RecordCfg
 from compass.data.specialists import SpecialistRecordCfg
+from compass.sim.scenes import EVAL_FAMILIES
 from compass.train.distill import DistillCfg
 from compass.train.il import ILCfg
 from compass.train.residual_rl import ResidualPPOCfg
@@ -18,12 +19,7 @@ class EvalCfg:
 
     trials: int = 64
     num_envs: int = 16
-    scenes: tuple[str, ...] = (
-        "warehouse_single_rack",
-        "warehouse_multi_rack",
-        "office",
-        "combined",
-    )
+    scenes: tuple[str, ...] = EVAL_FAMILIES
     held_out_scenes: tuple[str, ...] = ("hospital",)
     """Scene families never trained on, reported beside (not in) the mean SR."""
     held_out_trials: int | None = None
