@@ -163,14 +163,12 @@ def run_jobs(
         i = index[ready[0]]
         try:
             results[i] = ray.get(ready[0])
-        except ray.exceptions.RayTaskError as err:
+        except ray.exceptions.RayError as err:
             for ref in pending:
                 ray.cancel(ref, force=True)
-            cause = err.cause if isinstance(err.cause, BaseException) else err
-            raise cause from None
-        except ray.exceptions.RayError as err:  # the worker died MAX_RETRIES + 1 times, or Ray did
-            for ref in pending:
-                ray.cancel(ref, force=True)
+            if isinstance(err, ray.exceptions.RayTaskError):  # the job raised: its own error
+                raise (err.cause if isinstance(err.cause, BaseException) else err) from None
+            # otherwise the worker died MAX_RETRIES + 1 times, or Ray did
             first = str(err).strip().splitlines()[0] if str(err).strip() else ""
             raise RuntimeError(
                 f"{stage}: job '{jobs[i].label}' was lost ({type(err).__name__}: {first}); "

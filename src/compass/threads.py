@@ -14,8 +14,7 @@ import os
 ENV_VAR = "COMPASS_THREADS"
 _configured: int | None = None
 _fixed = False
-"""The count was set by the user (``--threads`` / ``COMPASS_THREADS``): never adapted."""
-_adapted: int | None = None
+"""``configure`` was given a count (``--threads``): never adapted (nor is ``COMPASS_THREADS``)."""
 _checked_at = -float("inf")
 ADAPT_EVERY_S = 2.0
 
@@ -46,12 +45,11 @@ def requested_threads(threads: int | None = None) -> int:
 
 def configure(threads: int | None = None) -> int:
     """Size PyTorch's intra-op pool, numba's pool and the ray engine's to ``threads``; returns it."""
-    global _configured, _fixed, _adapted
+    global _configured, _fixed
     import numba
     import torch
 
-    _fixed = threads is not None or bool(os.environ.get(ENV_VAR, "").strip())
-    _adapted = None
+    _fixed = threads is not None
     n = requested_threads(threads)
     torch.set_num_threads(n)
     try:
@@ -103,20 +101,18 @@ def adapt() -> int:
     A count the user fixed (``--threads``, ``COMPASS_THREADS``) is kept, so runs with a fixed
     count stay bit-for-bit reproducible whatever else the machine runs.
     """
-    global _adapted, _checked_at
+    global _checked_at
     import time
 
     import torch
 
     full = pool_threads()
-    if _fixed or full <= 1:
+    if _fixed or os.environ.get(ENV_VAR, "").strip() or full <= 1:
         return full
     now = time.monotonic()
-    if now - _checked_at < ADAPT_EVERY_S:
-        return _adapted if _adapted is not None else full
-    _checked_at = now
-    want = max(1, min(full, available_cpus() - runnable_elsewhere()))
-    if want != torch.get_num_threads():
-        torch.set_num_threads(want)
-    _adapted = want
-    return want
+    if now - _checked_at >= ADAPT_EVERY_S:
+        _checked_at = now
+        want = max(1, min(full, available_cpus() - runnable_elsewhere()))
+        if want != torch.get_num_threads():
+            torch.set_num_threads(want)
+    return torch.get_num_threads()

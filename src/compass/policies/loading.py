@@ -36,7 +36,10 @@ KINDS = ("base", "residual", "generalist")
 
 def load_base_policy(run_dir: str | Path) -> BaseNavigator:
     """The trained base navigator of a run folder (or a checkpoint folder), in eval mode."""
-    ckpt, meta = resolve_checkpoint(run_dir, "base", "train it with `compass train il`")
+    return _base(*resolve_checkpoint(run_dir, "base", "train it with `compass train il`"))
+
+
+def _base(ckpt: Path, meta: dict[str, Any]) -> BaseNavigator:
     model = BaseNavigator(from_dict(WorldModelCfg, meta["config"]["model"]))
     load_checkpoint(ckpt, model)
     return model.eval()
@@ -73,7 +76,10 @@ def residual_actor(base: BaseNavigator, residual: bool, init_std: float = 0.1) -
 
 def load_specialist(run_dir: str | Path) -> Specialist:
     """Load a residual-RL run (its base is loaded from the path recorded in the checkpoint)."""
-    ckpt, meta = resolve_checkpoint(run_dir, "residual", "train it with `compass train rl`")
+    return _specialist(*resolve_checkpoint(run_dir, "residual", "train it with `compass train rl`"))
+
+
+def _specialist(ckpt: Path, meta: dict[str, Any]) -> Specialist:
     config: dict[str, Any] = meta["config"]
     spec = SpecialistSpec(
         embodiment=str(config["embodiment"]),
@@ -107,7 +113,10 @@ class LoadedGeneralist:
 
 def load_generalist(run_dir: str | Path) -> LoadedGeneralist:
     """Load a distilled generalist."""
-    ckpt, meta = resolve_checkpoint(run_dir, "generalist", "train it with `compass distill`")
+    return _generalist(*resolve_checkpoint(run_dir, "generalist", "train it with `compass distill`"))
+
+
+def _generalist(ckpt: Path, meta: dict[str, Any]) -> LoadedGeneralist:
     spec = GeneralistSpec(str(meta["config"]["embedding"]), tuple(int(h) for h in meta["config"]["hidden"]))
     model = Generalist(
         GeneralistCfg(input_dim=int(meta["input_dim"]), embedding=spec.embedding, hidden=spec.hidden)
@@ -141,14 +150,14 @@ def load(run_dir: str | Path, hint: str = "a base, specialist or generalist run 
     ckpt, meta = resolve_checkpoint(run_dir, hint=hint)
     kind = meta.get("kind")
     if kind == "base":
-        return LoadedPolicy("base", "base", load_base_policy(run_dir))
+        return LoadedPolicy("base", "base", _base(ckpt, meta))
     if kind == "residual":
-        spec = load_specialist(run_dir)
+        spec = _specialist(ckpt, meta)
         return LoadedPolicy(
             "residual", "specialist" if spec.cfg.residual else "scratch", spec.base, specialist=spec
         )
     if kind == "generalist":
-        gen = load_generalist(run_dir)
+        gen = _generalist(ckpt, meta)
         name = f"generalist-{gen.cfg.embedding}"
         return LoadedPolicy("generalist", name, load_base_policy(gen.base_path), generalist=gen)
     raise CheckpointError(f"{ckpt}: unknown checkpoint kind {kind!r}")

@@ -87,8 +87,6 @@ class Teacher:
         """Plans made because the camera showed an obstacle on the path, per env (cumulative)."""
         self.recovering = np.zeros(env.num_envs, dtype=bool)
         """Env follows an optimistic recovery plan (its believed map had no path)."""
-        self.recoveries = 0
-        """Recovery plans made so far."""
         self._recovered_at = np.zeros(env.num_envs, dtype=np.int64)
 
     # ------------------------------------------------------------------ planning
@@ -181,15 +179,12 @@ class Teacher:
         doorway or on the goal. Following it, the camera clears or confirms them; every
         ``recovery_replan_steps`` the teacher tries a normal plan again.
         """
-        failures = self.planner.plan_failures
         self.planner.plan(i, pose, goal, 0, omap)
-        self.recovering[i] = False
-        if self.planner.plan_failures > failures and not self.cfg.oracle_map:
+        self.recovering[i] = bool(self.planner.failed[i]) and not self.cfg.oracle_map
+        if self.recovering[i]:
             template = self._map(i)
             cost = self.costmap.optimistic_cost(i, template, self.inflation, self.cfg.recovery_penalty)
             self.planner.plan(i, pose, goal, 0, template, cost)
-            self.recovering[i] = True
-            self.recoveries += 1
             self._recovered_at[i] = int(self.env.step_count[i])
 
     def _camera_xy(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -287,9 +282,9 @@ class Teacher:
             hit = torch.zeros(env.num_envs, dtype=torch.bool)
             for k in range(self.cfg.safety_horizon):
                 vel = vel + torch.maximum(torch.minimum(cand - vel, max_step), -max_step)
-                # the next step at the simulator's substeps (where it checks collisions), later ones whole
-                for _ in range(sub if k == 0 else 1):
-                    pose = integrate_pose(pose, vel, env.cfg.dt / (sub if k == 0 else 1))
+                parts = sub if k == 0 else 1  # the next step at the simulator's collision substeps
+                for _ in range(parts):
+                    pose = integrate_pose(pose, vel, env.cfg.dt / parts)
                     hit |= env.collides(pose, env.instance, grids)
             take = open_ & ~hit
             chosen[take] = cand[take]
