@@ -34,7 +34,8 @@ UNITS = {"demos": "episodes/s", "il": "steps/s", "eval": "env-steps/s"}
 
 # ----------------------------------------------------------------------------- workers
 def _demos(scale: float) -> float:
-    from compass.data.demos import RecordCfg, record_demos
+    from compass.data.config import RecordCfg
+    from compass.data.demos import record_demos
 
     episodes = max(4, int(24 * scale))
     stamps: list[tuple[float, int]] = []
@@ -51,8 +52,10 @@ def _il(scale: float) -> float:
     import torch
 
     from compass import threads
-    from compass.models.world_model import BaseNavigator, WorldModelCfg
-    from compass.train.il import ILCfg, sequence_losses
+    from compass.models.config import WorldModelCfg
+    from compass.models.world_model import BaseNavigator
+    from compass.train.config import ILCfg
+    from compass.train.il import sequence_losses
     from il_throughput import random_batch  # benchmarks/, next to this script
 
     cfg, mc = ILCfg(), WorldModelCfg()
@@ -75,7 +78,8 @@ def _il(scale: float) -> float:
 def _eval(scale: float) -> float:
     import torch
 
-    from compass.models.world_model import BaseNavigator, WorldModelCfg
+    from compass.models.config import WorldModelCfg
+    from compass.models.world_model import BaseNavigator
     from compass.policies.closed_loop import BasePolicy
     from compass.sim.camera import CameraCfg
     from compass.sim.env import NavVecEnv, SimCfg

@@ -17,8 +17,10 @@ import time
 import numpy as np
 import torch
 
-from compass.models.world_model import BaseNavigator, WorldModelCfg
-from compass.train.il import ILCfg, sequence_losses
+from compass.models.config import WorldModelCfg
+from compass.models.world_model import BaseNavigator
+from compass.train.config import ILCfg
+from compass.train.il import sequence_losses
 
 
 def random_batch(b: int, t: int, mc: WorldModelCfg) -> dict[str, torch.Tensor]:

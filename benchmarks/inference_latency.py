@@ -135,11 +135,11 @@ def _untrained_runs(out_dir: Path) -> dict[str, str]:
     import torch
 
     from compass.config import to_dict
-    from compass.models.generalist import Generalist, GeneralistCfg
+    from compass.models.config import GeneralistCfg
+    from compass.models.generalist import Generalist
     from compass.models.world_model import BaseNavigator
     from compass.policies.runs import save_checkpoint
-    from compass.train.distill import DistillCfg
-    from compass.train.il import ILCfg
+    from compass.train.config import DistillCfg, ILCfg
 
     torch.manual_seed(0)
     il = ILCfg()

@@ -255,7 +255,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
 def cmd_demos_record(args: argparse.Namespace) -> int:
     """``compass demos record``: teacher demonstrations to HDF5 (resumable)."""
-    from compass.data.demos import RecordCfg, record_demos
+    from compass.data.config import RecordCfg
+    from compass.data.demos import record_demos
     from compass.progress import progress_bar
 
     out = Path(args.out)
@@ -337,7 +338,8 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
 
 def cmd_record(args: argparse.Namespace) -> int:
     """``compass record``: roll out a specialist for distillation (resumable)."""
-    from compass.data.specialists import SpecialistRecordCfg, record_specialist
+    from compass.data.config import SpecialistRecordCfg
+    from compass.data.specialists import record_specialist
 
     out = Path(args.out)
     cfg = SpecialistRecordCfg(
@@ -350,7 +352,8 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 def cmd_distill(args: argparse.Namespace) -> int:
     """``compass distill``: KL-distil the specialists in a folder into one generalist."""
-    from compass.train.distill import DistillCfg, train_distill
+    from compass.train.config import DistillCfg
+    from compass.train.distill import train_distill
 
     cfg = DistillCfg(embedding=args.embedding, loss=args.loss, data=args.episodes, steps=args.steps)
     run = train_distill(args.data, args.out, cfg)

@@ -18,17 +18,19 @@ from pathlib import Path
 from typing import Any
 
 from compass.config import ConfigError, save_yaml
-from compass.data.demos import RecordCfg, load_demos, record_demos
+from compass.data.config import RecordCfg
+from compass.data.demos import load_demos, record_demos
 from compass.data.specialists import load_specialist_data, record_specialist
 from compass.eval.benchmark import write_benchmark
 from compass.eval.evaluate import format_table, write_trials_csv
 from compass.jobs import Job, Workers, resolve, run_jobs
 from compass.policies.closed_loop import policy_factory
 from compass.policies.runs import latest_checkpoint, read_meta
-from compass.presets import PipelineCfg
+from compass.presets import DISTILL_ABLATIONS, RL_ABLATIONS, PipelineCfg
 from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
-from compass.train.distill import DistillCfg, train_distill
+from compass.train.config import DistillCfg
+from compass.train.distill import train_distill
 from compass.train.il import train_il
 from compass.train.residual_rl import train_residual
 
@@ -385,16 +387,6 @@ def _run_videos(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
 
 def _videos_done(cfg: PipelineCfg, root: Path) -> bool:
     return all(_video_path(root, m, e).is_file() for m, e in cfg.videos)
-
-
-RL_ABLATIONS: dict[str, dict[str, Any]] = {
-    "curriculum": {"curriculum": True},
-    "depth_critic": {"depth_critic": True},
-    "warehouse_only": {"scene": "warehouse_mix"},
-}
-"""The paper's Table 2 switches, each against the default specialist (same budget)."""
-DISTILL_ABLATIONS: dict[str, dict[str, Any]] = {"mse": {"loss": "mse"}, "good": {"data": "good"}}
-"""The paper's Table 3 switches, each against the default KL / all-data generalist."""
 
 
 def _ablation_jobs(cfg: PipelineCfg, root: Path) -> list[tuple[str, Path, str, Path]]:

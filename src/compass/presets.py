@@ -3,45 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from compass.config import ConfigError
-from compass.data.demos import RecordCfg
-from compass.data.specialists import SpecialistRecordCfg
-from compass.sim.scenes import EVAL_FAMILIES
-from compass.train.distill import DistillCfg
-from compass.train.il import ILCfg
-from compass.train.residual_rl import ResidualPPOCfg
-
-
-@dataclass(frozen=True)
-class EvalCfg:
-    """Closed-loop evaluation budget."""
-
-    trials: int = 64
-    num_envs: int = 16
-    scenes: tuple[str, ...] = EVAL_FAMILIES
-    held_out_scenes: tuple[str, ...] = ("hospital",)
-    """Scene families never trained on, reported beside (not in) the mean SR."""
-    held_out_trials: int | None = None
-    """Trials per held-out cell (None: ``trials``); its long episodes make it the costly column."""
-    embodiments: tuple[str, ...] = ("carter", "h1", "g1", "spot", "digit")
-    seed: int = 1000
-    """Evaluation seed, distinct from every training seed."""
-    pool_size: int = 8
-    """Scene instances per evaluation (each env draws its tasks from one of them)."""
-    episode_length: int | None = None
-    """Time-out in control steps (None: the simulator's 256 steps = 25.6 s)."""
-    route: str = "planned"
-    """The default task's route (``SimCfg.route``): A* on the building's map."""
-    straight_trials: int | None = None
-    """Trials per cell of the paper's straight-route task, run for every model on ``scenes``
-    as the comparison with the paper's Table 1 (None: ``trials``; 0: skip it)."""
-
-    def trials_for(self, scene: str) -> int:
-        """Trials per cell of ``scene``: ``held_out_trials`` for a held-out family if set."""
-        if scene in self.held_out_scenes and self.held_out_trials:
-            return self.held_out_trials
-        return self.trials
+from compass.data.config import RecordCfg, SpecialistRecordCfg
+from compass.eval.config import EvalCfg
+from compass.train.config import DistillCfg, ILCfg, ResidualPPOCfg
 
 
 @dataclass(frozen=True)
@@ -69,9 +36,19 @@ class PipelineCfg:
     """Also run the paper's Table 2-3 ablations (``compass pipeline --ablations``; 28 min on standard, 2 cores)."""
     ablation_robot: str = "h1"
     rl_ablations: tuple[str, ...] = ("curriculum", "depth_critic", "warehouse_only")
-    """Which Table 2 switches the ablations stage trains (see ``pipeline.RL_ABLATIONS``)."""
+    """Which Table 2 switches the ablations stage trains (see ``RL_ABLATIONS``)."""
     distill_ablations: tuple[str, ...] = ("mse", "good")
-    """Which Table 3 switches it distils (see ``pipeline.DISTILL_ABLATIONS``)."""
+    """Which Table 3 switches it distils (see ``DISTILL_ABLATIONS``)."""
+
+
+RL_ABLATIONS: dict[str, dict[str, Any]] = {
+    "curriculum": {"curriculum": True},
+    "depth_critic": {"depth_critic": True},
+    "warehouse_only": {"scene": "warehouse_mix"},
+}
+"""The paper's Table 2 switches (``ResidualPPOCfg`` fields), each against the default specialist."""
+DISTILL_ABLATIONS: dict[str, dict[str, Any]] = {"mse": {"loss": "mse"}, "good": {"data": "good"}}
+"""The paper's Table 3 switches (``DistillCfg`` fields), each against the default KL / all-data generalist."""
 
 
 PRESETS: dict[str, PipelineCfg] = {

@@ -9,10 +9,9 @@ rows). Attributes: ``embodiment``, ``scene``, ``seed``, ``specialist``, ``base``
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -20,29 +19,12 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from compass.data.config import SpecialistRecordCfg
 from compass.data.episodes import EpisodeWriter, Fields, read_validated
 from compass.policies.closed_loop import BasePolicy
 from compass.policies.compose import compose, residual_input
 from compass.policies.loading import load_specialist
 from compass.sim.env import NavVecEnv, SimCfg
-
-
-@dataclass(frozen=True)
-class SpecialistRecordCfg:
-    """What to record from one specialist."""
-
-    episodes: int = 256
-    scene: str = "training_mix"
-    num_envs: int = 32
-    pool_size: int = 16
-    seed: int = 500
-
-    @property
-    def config_hash(self) -> str:
-        """Hash of everything but the episode count."""
-        d = asdict(self)
-        d.pop("episodes")
-        return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
 
 
 def specialist_fields(p_hat_dim: int) -> Fields:

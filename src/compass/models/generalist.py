@@ -11,15 +11,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from compass.models.config import ONEHOT_DIM, PHYSICAL_DIM, GeneralistCfg
 from compass.sim.embodiments import Embodiment
-
-ONEHOT_DIM = 8
-"""Size of the one-hot embedding (room for up to 8 trained robots, as the authors)."""
 
 
 def _physical_features(emb: Embodiment) -> list[float]:
@@ -49,10 +46,6 @@ def _physical_features(emb: Embodiment) -> list[float]:
     ]
 
 
-PHYSICAL_DIM = 16
-"""Size of the physical embedding."""
-
-
 def physical_embedding(emb: Embodiment) -> torch.Tensor:
     """(16,) embedding from size, camera height, velocity limits and response parameters."""
     feats = _physical_features(emb)
@@ -75,21 +68,6 @@ def nearest_trained(emb: Embodiment, trained: Sequence[Embodiment]) -> str:
     target = physical_embedding(emb)
     dists = [float(torch.linalg.norm(physical_embedding(t) - target)) for t in trained]
     return trained[dists.index(min(dists))].name
-
-
-@dataclass(frozen=True)
-class GeneralistCfg:
-    """Generalist network sizes."""
-
-    input_dim: int
-    embedding: str = "physical"
-    hidden: tuple[int, ...] = (512, 256, 128)
-    init_std: float = 0.1
-
-    @property
-    def embedding_dim(self) -> int:
-        """Size of e."""
-        return PHYSICAL_DIM if self.embedding == "physical" else ONEHOT_DIM
 
 
 class Generalist(nn.Module):

@@ -20,40 +20,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from compass.models.config import WorldModelCfg
 from compass.sim.semantics import NUM_CLASSES
-
-
-@dataclass(frozen=True)
-class WorldModelCfg:
-    """Sizes of the world model and policy."""
-
-    image_height: int = 64
-    image_width: int = 96
-    channels: tuple[int, int, int, int] = (32, 48, 64, 96)
-    embed_dim: int = 256
-    speed_dim: int = 32
-    deter_dim: int = 256
-    stoch_dim: int = 32
-    action_embed_dim: int = 32
-    route_layers: int = 3
-    route_hidden: int = 64
-    policy_dim: int = 256
-    attn_heads: int = 4
-    path_points: int = 5
-    action_scale: tuple[float, float, float] = (2.0, 1.0, 1.5)
-    """Command head output scale: tanh * scale = (vx m/s, vy m/s, wz rad/s)."""
-    path_scale: float = 3.0
-    speed_scale: float = 1.5
-    decoder_channels: int = 32
-
-    def __post_init__(self) -> None:
-        if self.image_height % 16 or self.image_width % 16:
-            raise ValueError("image_height and image_width must be multiples of 16")
-
-    @property
-    def latent_dim(self) -> int:
-        """Size of [h, z]."""
-        return self.deter_dim + self.stoch_dim
 
 
 @dataclass

@@ -17,15 +17,15 @@ import torch
 from tensordict import TensorDict
 
 from compass.config import from_dict
+from compass.models.config import GeneralistCfg, WorldModelCfg
 from compass.models.generalist import (
     Generalist,
-    GeneralistCfg,
     nearest_trained,
     onehot_embedding,
     physical_embedding,
 )
 from compass.models.residual import ResidualActor
-from compass.models.world_model import BaseNavigator, WorldModelCfg
+from compass.models.world_model import BaseNavigator
 from compass.policies.runs import CheckpointError, load_checkpoint, load_weights, resolve_checkpoint
 from compass.sim.camera import CameraCfg
 from compass.sim.embodiments import Embodiment, get_embodiment

@@ -37,8 +37,9 @@ from torch import nn
 
 from compass.config import ConfigError, to_dict
 from compass.interface import CONTROL_HZ, FORMAT, ROUTE_SEGMENTS, SEGMENT_LENGTH_M, STEP_INPUTS, STEP_OUTPUTS
+from compass.models.config import WorldModelCfg
 from compass.models.generalist import nearest_trained
-from compass.models.world_model import BaseNavigator, WorldModelCfg, WorldState
+from compass.models.world_model import BaseNavigator, WorldState
 from compass.policies.compose import compose, residual_input
 from compass.policies.loading import embedding_for, load
 from compass.sim.embodiments import Embodiment, get_embodiment

@@ -6,7 +6,6 @@ the mean (the ablation); data from all episodes or successful ones only (the oth
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -14,9 +13,9 @@ import torch
 
 from compass.config import ConfigError, save_yaml, to_dict
 from compass.data.specialists import load_specialist_data
+from compass.models.config import GeneralistCfg
 from compass.models.generalist import (
     Generalist,
-    GeneralistCfg,
     gaussian_kl,
 )
 from compass.policies.loading import embedding_for
@@ -27,31 +26,9 @@ from compass.policies.runs import (
 )
 from compass.progress import progress_bar
 from compass.sim.embodiments import get_embodiment
+from compass.train.config import DistillCfg
 
 CANONICAL_ORDER = ("carter", "h1", "g1", "spot")
-
-
-@dataclass(frozen=True)
-class DistillCfg:
-    """Distillation run."""
-
-    embedding: str = "physical"
-    loss: str = "kl"
-    data: str = "all"
-    """``all`` episodes, or ``good``: successful episodes only."""
-    steps: int = 4000
-    batch_size: int = 512
-    lr: float = 1e-3
-    hidden: tuple[int, ...] = (512, 256, 128)
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.embedding not in ("physical", "onehot"):
-            raise ValueError(f"embedding must be 'physical' or 'onehot', got '{self.embedding}'")
-        if self.loss not in ("kl", "mse"):
-            raise ValueError(f"loss must be 'kl' or 'mse', got '{self.loss}'")
-        if self.data not in ("all", "good"):
-            raise ValueError(f"data must be 'all' or 'good', got '{self.data}'")
 
 
 def train_distill(

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +20,11 @@ from torch.utils.tensorboard import SummaryWriter
 from compass import threads
 from compass.config import save_yaml, to_dict
 from compass.data.demos import load_demos
-from compass.models.world_model import BaseNavigator, WorldModelCfg, balanced_kl, semantic_loss
+from compass.models.world_model import BaseNavigator, balanced_kl, semantic_loss
 from compass.policies.runs import latest_checkpoint, load_checkpoint, save_checkpoint
 from compass.progress import progress_bar
 from compass.sim.semantics import NUM_CLASSES
+from compass.train.config import ILCfg
 
 IL_FIELDS = (
     "rgb",
@@ -37,32 +37,6 @@ IL_FIELDS = (
     "path",
     "episode",
 )
-
-
-@dataclass(frozen=True)
-class ILCfg:
-    """Imitation-learning run."""
-
-    steps: int = 3000
-    batch_size: int = 16
-    seq_len: int = 8
-    lr: float = 5e-4
-    weight_decay: float = 0.01
-    grad_clip: float = 5.0
-    warmup_fraction: float = 0.05
-    val_fraction: float = 0.1
-    eval_every: int = 250
-    checkpoint_every: int = 500
-    action_weight: float = 10.0
-    path_weight: float = 5.0
-    kl_weight: float = 0.001
-    kl_alpha: float = 0.75
-    semantic_weight: float = 2.0
-    semantic_class_weights: tuple[float, ...] = (1.0, 1.0, 2.0, 3.0, 3.0, 5.0, 3.0, 5.0)
-    semantic_steps: int = 2
-    """Decode semantics at this many steps of each sequence (evenly spaced, last included)."""
-    seed: int = 0
-    model: WorldModelCfg = field(default_factory=WorldModelCfg)
 
 
 class SequenceData:

@@ -1,0 +1,147 @@
+"""The training stages' configs (imitation, residual PPO, distillation), torch-free.
+
+Presets and the CLI read them without importing torch, rsl_rl or TensorBoard; the trainers
+in ``il``, ``residual_rl`` and ``distill`` take them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+from compass.models.config import WorldModelCfg
+from compass.sim.camera import CameraCfg
+from compass.sim.env import SimCfg
+
+
+@dataclass(frozen=True)
+class ILCfg:
+    """Imitation-learning run."""
+
+    steps: int = 3000
+    batch_size: int = 16
+    seq_len: int = 8
+    lr: float = 5e-4
+    weight_decay: float = 0.01
+    grad_clip: float = 5.0
+    warmup_fraction: float = 0.05
+    val_fraction: float = 0.1
+    eval_every: int = 250
+    checkpoint_every: int = 500
+    action_weight: float = 10.0
+    path_weight: float = 5.0
+    kl_weight: float = 0.001
+    kl_alpha: float = 0.75
+    semantic_weight: float = 2.0
+    semantic_class_weights: tuple[float, ...] = (1.0, 1.0, 2.0, 3.0, 3.0, 5.0, 3.0, 5.0)
+    semantic_steps: int = 2
+    """Decode semantics at this many steps of each sequence (evenly spaced, last included)."""
+    seed: int = 0
+    model: WorldModelCfg = field(default_factory=WorldModelCfg)
+
+
+def _rl_rewards() -> dict[str, float]:
+    """The simulator's terms plus the authors' distance cost (-0.1 per metre per 0.1 s step).
+
+    With ``progress`` alone a time-out costs nothing while a collision costs 100, so PPO
+    learned to stop short of the goal near obstacles (Carter's specialist timed out up to
+    42 % of its trials); the distance term charges every step spent away from the goal.
+    """
+    return {"progress": 10.0, "distance": -0.1, "goal_reached": 200.0, "collision": -100.0, "fall": -100.0}
+
+
+@dataclass(frozen=True)
+class ResidualPPOCfg:
+    """Residual RL for one embodiment (PPO defaults from the COMPASS authors)."""
+
+    embodiment: str = "h1"
+    scene: str = "training_mix"
+    """Scene subset: a family name (e.g. ``warehouse_multi_rack`` for warehouse-only)."""
+    num_envs: int = 64
+    pool_size: int = 16
+    steps_per_env: int = 32
+    iterations: int = 200
+    checkpoint_every: int = 25
+    residual: bool = True
+    """False: RL from scratch (same trainer and latent state, no base action)."""
+    depth_critic: bool = False
+    depth_critic_pool: int = 4
+    """The depth critic's CNN sees the depth image min-pooled by this factor (1: full size)."""
+    goal_distance: tuple[float, float] = (2.0, 5.0)
+    """Start-to-goal distance range, metres (the evaluation task's 2-5 m)."""
+    curriculum: bool = False
+    """Goal-distance curriculum: the maximum goal distance grows from min + 0.5 m to max."""
+    curriculum_iterations: int = 100
+    route: Literal["planned", "oracle", "straight"] = "planned"
+    """The route the base and residual see in training (``SimCfg.route``): A* on the building's
+    map (default), on the true map, or the paper's straight line."""
+    blocked_share: float | None = 0.5
+    """With ``route="planned"``: share of training episodes whose map route runs into something
+    the map misses (about a quarter as tasks come; ``SimCfg.blocked_share``), so PPO meets the
+    part of the task the map does not solve more often. None: tasks as they come."""
+    start_heading_spread: float | None = None
+    """Easy starts: the robot starts facing the goal +- this (radians); None: uniform yaw."""
+    init_std: float = 0.1
+    scratch_init_std: float = 0.5
+    """Initial std when learning from scratch (no base to refine, so more exploration)."""
+    learning_rate: float = 1e-4
+    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    """rsl_rl learning-rate schedule: adaptive (KL-targeted) or fixed."""
+    desired_kl: float = 0.01
+    clip_param: float = 0.2
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    gamma: float = 0.99
+    lam: float = 0.95
+    entropy_coef: float = 0.01
+    max_grad_norm: float = 1.0
+    reward_scale: float = 0.1
+    """Rewards are multiplied by this for PPO (the env's goal bonus is 200)."""
+    reward_weights: dict[str, float] | None = field(default_factory=_rl_rewards)
+    """Reward terms and weights (None: the simulator's, ``SimCfg.reward_weights``). The default
+    adds the authors' per-step distance cost to the simulator's terms (see ``_rl_rewards``); e.g.
+    ``--set 'reward_weights={progress: 10, goal_reached: 200, collision: -100, fall: -100, proximity: -1}'``."""
+    seed: int = 0
+
+    def sim_cfg(self, camera: CameraCfg) -> SimCfg:
+        """The simulator config of this run."""
+        cfg = SimCfg(
+            num_envs=self.num_envs,
+            embodiment=self.embodiment,
+            scene=self.scene,
+            pool_size=self.pool_size,
+            camera=camera,
+            seed=self.seed,
+            final_observation=False,
+            start_heading_spread=self.start_heading_spread,
+            goal_min_distance=self.goal_distance[0],
+            goal_max_distance=self.goal_distance[1],
+            route=self.route,
+            blocked_share=self.blocked_share if self.route == "planned" else None,
+        )
+        if self.reward_weights is not None:
+            cfg = replace(cfg, reward_weights=dict(self.reward_weights))
+        return cfg
+
+
+@dataclass(frozen=True)
+class DistillCfg:
+    """Distillation run."""
+
+    embedding: str = "physical"
+    loss: str = "kl"
+    data: str = "all"
+    """``all`` episodes, or ``good``: successful episodes only."""
+    steps: int = 4000
+    batch_size: int = 512
+    lr: float = 1e-3
+    hidden: tuple[int, ...] = (512, 256, 128)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.embedding not in ("physical", "onehot"):
+            raise ValueError(f"embedding must be 'physical' or 'onehot', got '{self.embedding}'")
+        if self.loss not in ("kl", "mse"):
+            raise ValueError(f"loss must be 'kl' or 'mse', got '{self.loss}'")
+        if self.data not in ("all", "good"):
+            raise ValueError(f"data must be 'all' or 'good', got '{self.data}'")
