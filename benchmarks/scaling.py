@@ -1,7 +1,7 @@
 """Scaling on one machine: evaluation on 1 vs N Ray workers, residual PPO on 1 vs K ranks.
 
 ``eval``: one policy's evaluation cells (robots x scenes at the preset's trials, batch and
-camera) through ``pipeline.evaluate_cells``, exactly as ``compass pipeline`` runs them:
+camera) through ``compass.eval.cells.evaluate_cells``, exactly as ``compass pipeline`` runs them:
 in-process with all threads (``serial``), in-process with one thread (``serial_1t``), and
 as jobs on N Ray workers with one thread each (``workers``; the Ray start is timed apart).
 Prints trials/s and the speed-up over ``serial``; the written results are compared too
@@ -26,8 +26,9 @@ import time
 from pathlib import Path
 
 from compass import jobs, threads
-from compass.pipeline import Cell, evaluate_cells
+from compass.eval.cells import Cell, evaluate_cells
 from compass.presets import get_preset
+from compass.sim.camera import CameraCfg
 
 
 def _files(folder: Path) -> dict[str, str]:
@@ -55,7 +56,8 @@ def bench_eval(args: argparse.Namespace) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             cells = [Cell(Path(args.policy), emb, Path(tmp) / f"cell_{emb}.json", scenes) for emb in robots]
             t0 = time.perf_counter()
-            evaluate_cells(cfg, cells, workers, stage=name)
+            camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
+            evaluate_cells(cells, cfg.eval, camera, workers, stage=name)
             wall = time.perf_counter() - t0
             written[name] = _files(Path(tmp))
         trials = len(robots) * len(scenes) * args.trials

@@ -7,6 +7,7 @@ their per-trial ``.csv``) from a results folder.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+
+from compass.eval.config import EvalCfg
 
 MODEL_ORDER = ("base", "specialist", "scratch", "generalist-physical", "generalist-onehot")
 MODEL_LABELS = {
@@ -187,3 +190,121 @@ def write_benchmark(
         bar_plots(straight, sscenes, embodiments, out_dir / "straight")
     table.write_text(text)
     return table
+
+
+def result_file(results_dir: Path, model: str, embodiment: str) -> Path:
+    """Where ``model``'s report on ``embodiment`` lives: ``<results_dir>/<model>_<embodiment>.json``."""
+    return results_dir / f"{model}_{embodiment}.json"
+
+
+SUMMARY_MODELS = ("base", "specialist", "generalist-physical", "generalist-onehot")
+"""The models a pipeline's summary lists, in this order."""
+
+
+def write_summary(results_dir: Path, out: Path, preset: str, cfg: EvalCfg) -> Path:
+    """Markdown table: SR / WTT per embodiment, model and scene; mean SR over the main families.
+
+    The default task from ``results_dir``, then the paper's straight-route task from
+    ``results_dir/straight`` when ``cfg`` runs it.
+    """
+    scenes, held = list(cfg.scenes), list(cfg.held_out_scenes)
+    lines = [
+        f"## Preset {preset}: SR % / WTT (scaled to 640 trials), {cfg.trials} trials per cell"
+        + (f" ({cfg.held_out_trials} per held-out cell)" if held and cfg.held_out_trials else ""),
+        "",
+        "| embodiment | model | "
+        + " | ".join([*scenes, *(f"{s} (held out)" for s in held)])
+        + f" | mean SR ({len(scenes)} families) |",
+        "|---|---|" + "---|" * (len(scenes) + len(held) + 1),
+    ]
+    lines[0] += " — default task: routes planned on the building's map"
+    lines += _summary_rows(results_dir, cfg.embodiments, scenes, held)
+    if cfg.straight_trials_per_cell > 0:
+        lines += [
+            "",
+            f"## The paper's straight-route task: SR % / WTT, {cfg.straight_trials_per_cell} trials per cell",
+            "",
+            "| embodiment | model | " + " | ".join(scenes) + f" | mean SR ({len(scenes)} families) |",
+            "|---|---|" + "---|" * (len(scenes) + 1),
+        ]
+        lines += _summary_rows(results_dir / "straight", cfg.embodiments, scenes, [])
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+def _summary_rows(
+    results_dir: Path, embodiments: Sequence[str], scenes: list[str], held: list[str]
+) -> list[str]:
+    lines = []
+    for emb in embodiments:
+        for model in SUMMARY_MODELS:
+            path = result_file(results_dir, model, emb)
+            if not path.is_file():
+                continue
+            cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
+            row = []
+            for s in [*scenes, *held]:
+                r = cells.get(s)
+                if r is None:
+                    row.append("–")
+                else:
+                    wtt = "–" if r["wtt"] is None else f"{r['wtt']:.0f}"
+                    row.append(f"{100 * r['sr']:.1f} / {wtt}")
+            main = [cells[s]["sr"] for s in scenes if s in cells]
+            mean_sr = f"{100 * sum(main) / len(main):.1f}" if main else "–"
+            lines.append(f"| {emb} | {model} | " + " | ".join(row) + f" | {mean_sr} |")
+    return lines
+
+
+def mean_sr(path: Path, scenes: list[str]) -> tuple[list[float | None], float | None]:
+    """SR per scene of one result file (None where missing) and their mean over those present."""
+    if not path.is_file():
+        return [None] * len(scenes), None
+    cells = {r["scene"]: r["sr"] for r in json.loads(path.read_text())["results"]}
+    row = [cells.get(s) for s in scenes]
+    have = [v for v in row if v is not None]
+    return row, (sum(have) / len(have) if have else None)
+
+
+def _pct(v: float | None) -> str:
+    return "–" if v is None else f"{100 * v:.1f}"
+
+
+def write_ablation_table(
+    out: Path,
+    scenes: list[str],
+    trials: int,
+    robot: str,
+    rl_rows: list[tuple[str, Path]],
+    distill_rows: list[tuple[str, dict[str, Path]]],
+) -> Path:
+    """The Table 2 (residual RL on ``robot``) and Table 3 (distillation) analogues as Markdown.
+
+    ``rl_rows``: (variant, result file on ``robot``); ``distill_rows``: (variant, {robot:
+    result file}); missing files show as dashes.
+    """
+    lines = [
+        f"### Residual RL ablations on {robot} (SR %, {trials} trials per cell, same PPO budget)",
+        "",
+        "| variant | " + " | ".join(scenes) + " | mean SR |",
+        "|---|" + "---|" * (len(scenes) + 1),
+    ]
+    for label, path in rl_rows:
+        row, mean = mean_sr(path, scenes)
+        lines.append(f"| {label} | " + " | ".join(_pct(v) for v in row) + f" | {_pct(mean)} |")
+    robots = list(distill_rows[0][1]) if distill_rows else []
+    lines += [
+        "",
+        "### Distillation ablations, physical embedding (mean SR % over the four families)",
+        "",
+        "| variant | " + " | ".join(robots) + " | mean |",
+        "|---|" + "---|" * (len(robots) + 1),
+    ]
+    for label, files in distill_rows:
+        means = [mean_sr(files[e], scenes)[1] for e in robots]
+        have = [m for m in means if m is not None]
+        overall = sum(have) / len(have) if have else None
+        lines.append(f"| {label} | " + " | ".join(_pct(m) for m in means) + f" | {_pct(overall)} |")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
+    return out

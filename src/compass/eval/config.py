@@ -36,3 +36,13 @@ class EvalCfg:
         if scene in self.held_out_scenes and self.held_out_trials:
             return self.held_out_trials
         return self.trials
+
+    @property
+    def all_scenes(self) -> list[str]:
+        """The families evaluated on the default task: ``scenes`` then ``held_out_scenes``."""
+        return [*self.scenes, *self.held_out_scenes]
+
+    @property
+    def straight_trials_per_cell(self) -> int:
+        """Trials per cell of the paper's straight-route task (0: it is skipped)."""
+        return self.trials if self.straight_trials is None else self.straight_trials

@@ -240,14 +240,18 @@ def evaluate(
         all_records += recs
     report = {"policy": policy_name, "embodiment": embodiment, "results": results}
     if out is not None:
-        out = Path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_suffix(out.suffix + ".tmp")
-        tmp.write_text(json.dumps(report, indent=1))
-        tmp.replace(out)
-        write_trials_csv(all_records, out.with_suffix(".csv"))
+        write_report(report, all_records, Path(out))
     report["records"] = all_records
     return report
+
+
+def write_report(report: dict[str, Any], records: list[dict[str, Any]], out: Path) -> None:
+    """The JSON report (``policy``, ``embodiment``, ``results``) atomically, and its per-trial CSV."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(out.suffix + ".tmp")
+    tmp.write_text(json.dumps(report, indent=1))
+    tmp.replace(out)
+    write_trials_csv(records, out.with_suffix(".csv"))
 
 
 def closed_loop(policy: Policy) -> Callable[[Mapping[str, torch.Tensor], NavVecEnv], torch.Tensor]:

@@ -1,0 +1,106 @@
+"""The ablations stage (``compass pipeline --ablations``): the paper's Tables 2 and 3.
+
+Residual-RL variants of one robot's specialist (``presets.RL_ABLATIONS``) and distillation
+variants of the physical-embedding generalist (``presets.DISTILL_ABLATIONS``), each trained
+on the same budget as the default and evaluated on the main families.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from compass.config import ConfigError
+from compass.eval.benchmark import result_file, write_ablation_table
+from compass.eval.cells import Cell, cell_done, evaluate_cells
+from compass.jobs import Job, Workers, run_jobs
+from compass.pipeline.stages import Stage, distill_job, eval_camera, eval_path
+from compass.presets import DISTILL_ABLATIONS, RL_ABLATIONS, PipelineCfg
+from compass.train.residual_rl import train_residual
+
+
+def ablation_jobs(cfg: PipelineCfg, root: Path) -> list[tuple[str, Path, str, Path]]:
+    """(kind, run folder, robot, result file) of every ablation evaluation."""
+    a = root / "ablations"
+    jobs = [
+        ("rl", a / f"rl_{v}", cfg.ablation_robot, a / "results" / f"rl-{v}_{cfg.ablation_robot}.json")
+        for v in cfg.rl_ablations
+    ]
+    for v in cfg.distill_ablations:
+        jobs += [
+            ("distill", a / f"gen_{v}", emb, a / "results" / f"gen-{v}_{emb}.json")
+            for emb in cfg.rl_embodiments
+        ]
+    return jobs
+
+
+def run_ablations(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    """Train the ablation variants, evaluate them and write ``ablations/table.md``."""
+    if not cfg.ablations:
+        return
+    unknown = sorted(set(cfg.rl_ablations) - set(RL_ABLATIONS))
+    if unknown:
+        raise ConfigError(f"rl_ablations: unknown '{unknown[0]}' (known: {', '.join(RL_ABLATIONS)})")
+    unknown = sorted(set(cfg.distill_ablations) - set(DISTILL_ABLATIONS))
+    if unknown:
+        raise ConfigError(
+            f"distill_ablations: unknown '{unknown[0]}' (known: {', '.join(DISTILL_ABLATIONS)})"
+        )
+    a = root / "ablations"
+    jobs = [
+        Job(
+            f"rl {v}",
+            train_residual,
+            (root / "il", a / f"rl_{v}", replace(cfg.rl, embodiment=cfg.ablation_robot, **RL_ABLATIONS[v])),
+        )
+        for v in cfg.rl_ablations
+    ]
+    jobs += [
+        Job(
+            f"distill {v}",
+            distill_job,
+            (
+                root / "data",
+                a / f"gen_{v}",
+                replace(cfg.distill, embedding="physical", **DISTILL_ABLATIONS[v]),
+            ),
+        )
+        for v in cfg.distill_ablations
+    ]
+    run_jobs(jobs, workers, stage="ablations")
+    cells = [Cell(run, emb, out, tuple(cfg.eval.scenes)) for _, run, emb, out in ablation_jobs(cfg, root)]
+    evaluate_cells(cells, cfg.eval, eval_camera(cfg), workers, "ablations eval")
+    table = write_ablations_table(cfg, root)
+    print(table.read_text())
+
+
+def ablations_done(cfg: PipelineCfg, root: Path) -> bool:
+    """Whether every ablation cell is evaluated and the table written (or ablations are off)."""
+    if not cfg.ablations:
+        return True
+    return (
+        all(cell_done(out, cfg.eval.scenes) for *_, out in ablation_jobs(cfg, root))
+        and (root / "ablations" / "table.md").is_file()
+    )
+
+
+def write_ablations_table(cfg: PipelineCfg, root: Path) -> Path:
+    """ablations/table.md from the default models' and the ablation runs' result files."""
+    robot, a = cfg.ablation_robot, root / "results"
+    results = root / "ablations" / "results"
+    rl_rows = [("default (MLP critic, no curriculum, training mix)", eval_path(root, "specialist", robot))]
+    rl_rows += [(v.replace("_", " "), results / f"rl-{v}_{robot}.json") for v in cfg.rl_ablations]
+    labels = {"mse": "MSE on the mean, all data", "good": "KL, successful episodes only"}
+    distill_rows = [
+        ("KL, all data (default)", {e: result_file(a, "generalist-physical", e) for e in cfg.rl_embodiments})
+    ]
+    distill_rows += [
+        (labels.get(v, v), {e: results / f"gen-{v}_{e}.json" for e in cfg.rl_embodiments})
+        for v in DISTILL_ABLATIONS
+    ]
+    out = root / "ablations" / "table.md"
+    return write_ablation_table(out, list(cfg.eval.scenes), cfg.eval.trials, robot, rl_rows, distill_rows)
+
+
+ABLATIONS = Stage("ablations", run_ablations, ablations_done, lambda r: [r / "ablations"])
+"""The opt-in ablations stage (``PipelineCfg.ablations``)."""

@@ -1,0 +1,121 @@
+"""``run_pipeline`` and ``run_benchmark``: the stages in order, skipping the finished ones."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+from compass.config import ConfigError, save_yaml
+from compass.eval.benchmark import write_benchmark, write_summary
+from compass.jobs import Workers, resolve
+from compass.pipeline.ablations import ABLATIONS
+from compass.pipeline.stages import MAIN_STAGES, video_path
+from compass.presets import PipelineCfg
+
+STAGES = (*MAIN_STAGES, ABLATIONS)
+"""The pipeline's stages in the order they run."""
+
+
+def stage_names() -> list[str]:
+    """Names accepted by ``--force``."""
+    return [s.name for s in STAGES]
+
+
+def _record_timings(root: Path, new: dict[str, float]) -> None:
+    """Merge stage wall times (seconds) into ``root/timings.json``: the last run of each stage."""
+    path = root / "timings.json"
+    old = json.loads(path.read_text()) if path.is_file() else {}
+    path.write_text(json.dumps({**old, **{k: round(v, 1) for k, v in new.items()}}, indent=2) + "\n")
+
+
+def run_pipeline(
+    cfg: PipelineCfg, root: str | Path, force: str | None = None, workers: Workers | None = None
+) -> Path:
+    """Run every stage not yet complete; returns the summary file.
+
+    ``workers`` runs each stage's independent jobs (specialists, evaluation cells, datasets,
+    generalists, videos) side by side on Ray (``compass.jobs``); None runs them in-process.
+    """
+    root = Path(root)
+    workers = resolve(workers or Workers())
+    names = stage_names()
+    if force is not None and force not in names:
+        raise ConfigError(f"--force: unknown stage '{force}' (stages: {', '.join(names)})")
+    root.mkdir(parents=True, exist_ok=True)
+    save_yaml(cfg, root / "pipeline.yaml")
+    timings = {}
+    for i, stage in enumerate(STAGES):
+        if stage.name == force:
+            for path in stage.outputs(root):
+                if path.is_dir():
+                    shutil.rmtree(path)
+                elif path.exists():
+                    path.unlink()
+        if stage.done(cfg, root):
+            print(f"[{i + 1}/{len(STAGES)}] {stage.name}: done, skipping")
+            continue
+        print(f"[{i + 1}/{len(STAGES)}] {stage.name}: running")
+        t0 = time.perf_counter()
+        stage.run(cfg, root, workers)
+        timings[stage.name] = time.perf_counter() - t0
+        print(f"[{i + 1}/{len(STAGES)}] {stage.name}: finished in {timings[stage.name]:.0f} s")
+        _record_timings(root, {stage.name: timings[stage.name]})
+    if timings:
+        total = sum(timings.values())
+        print(
+            f"pipeline: ran {', '.join(timings)} in {total / 60:.1f} min (per stage: {root / 'timings.json'})"
+        )
+    summary = write_summary(root / "results", root / "summary.md", cfg.name, cfg.eval)
+    print(summary.read_text())
+    table = write_benchmark(
+        root / "results",
+        root / "benchmark",
+        cfg.eval.all_scenes,
+        list(cfg.eval.embodiments),
+        list(cfg.eval.scenes),
+    )
+    print(
+        f"Benchmark (paper's Table 1 layout): {table}; plots: {table.parent / 'sr.png'}, {table.parent / 'wtt.png'}"
+    )
+    videos = [str(video_path(root, m, e)) for m, e in cfg.videos if video_path(root, m, e).is_file()]
+    if videos:
+        print(f"Videos: {', '.join(videos)}")
+    return summary
+
+
+BENCHMARK_STAGES = ("eval_base", "eval_specialists", "eval_generalist", "videos")
+
+
+def run_benchmark(
+    cfg: PipelineCfg, root: str | Path, out: str | Path, workers: Workers | None = None
+) -> Path:
+    """``compass benchmark``: evaluate the trained models of a pipeline run and write the report.
+
+    Cells already evaluated (same preset) are reused; the report (table.md, results.json,
+    per-trial CSVs, plots, videos) is written to ``out``.
+    """
+    root, out = Path(root), Path(out)
+    for name in ("il", "rl", "generalist_physical", "generalist_onehot"):
+        if not (root / name).exists():
+            raise ConfigError(f"{root}: no '{name}' run; train the models first with `compass pipeline`")
+    for stage in STAGES:
+        if stage.name in BENCHMARK_STAGES and not stage.done(cfg, root):
+            print(f"benchmark: {stage.name}")
+            stage.run(cfg, root, resolve(workers or Workers()))
+    table = write_benchmark(
+        root / "results", out, cfg.eval.all_scenes, list(cfg.eval.embodiments), list(cfg.eval.scenes)
+    )
+    for csv_file in (root / "results").glob("*.csv"):
+        shutil.copy2(csv_file, out / csv_file.name)
+    for csv_file in (root / "results" / "straight").glob("*.csv"):
+        (out / "straight").mkdir(parents=True, exist_ok=True)
+        shutil.copy2(csv_file, out / "straight" / csv_file.name)
+    videos = out / "videos"
+    videos.mkdir(parents=True, exist_ok=True)
+    for model, emb in cfg.videos:
+        shutil.copy2(video_path(root, model, emb), videos / f"{model}_{emb}.mp4")
+    print(table.read_text())
+    print(f"wrote {table}, {out / 'results.json'}, plots and per-trial CSVs in {out}, videos in {videos}")
+    return table
