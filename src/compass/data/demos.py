@@ -44,7 +44,7 @@ import torch
 
 from compass.data.config import RecordCfg
 from compass.data.episodes import DatasetError as DatasetError  # re-exported for callers
-from compass.data.episodes import EpisodeWriter, read_validated
+from compass.data.episodes import EpisodeBuffers, EpisodeWriter, read_validated, stack_episode
 from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv, SimCfg
 from compass.teacher.controller import Teacher, TeacherCfg
@@ -134,7 +134,7 @@ def _run(
     n = env.num_envs
     limits = torch.from_numpy(env.embodiment.limits.as_array())
     obs, _ = env.reset()
-    buffers: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n)]
+    buffers = EpisodeBuffers(n)
     noisy = rng.random(n) < cfg.noise_prob
     planned = rng.random(n) < cfg.planned_route_prob
     noise = torch.zeros(n, 3)
@@ -169,29 +169,17 @@ def _run(
         obs, _, term, trunc, info = env.step(executed)
         done = (term | trunc).numpy()
         success = info["success"].numpy()
-        for i in range(n):
-            buffers[i].append({k: v[i] for k, v in step.items()})
-            if not done[i]:
-                continue
+        buffers.append(step)
+        for i in np.flatnonzero(done).tolist():
+            rows = buffers.pop(i)
             if (success[i] or cfg.keep_failures) and writer.episodes < cfg.episodes:
-                writer.append(_stack_episode(buffers[i], writer.episodes, bool(planned[i]), bool(success[i])))
+                kind = np.uint8(planned[i])
+                writer.append(stack_episode(rows, writer.episodes, route_kind=kind, success=bool(success[i])))
                 if progress is not None:
                     progress(writer.episodes, cfg.episodes)
-            buffers[i] = []
             noisy[i] = rng.random() < cfg.noise_prob
             planned[i] = rng.random() < cfg.planned_route_prob
             noise[i] = 0.0
-
-
-def _stack_episode(steps: list[dict[str, np.ndarray]], index: int, planned: bool, success: bool) -> dict:
-    ep = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
-    t = len(steps)
-    ep["episode"] = np.full(t, index, np.int32)
-    ep["first"] = np.arange(t) == 0
-    ep["done"] = np.arange(t) == t - 1
-    ep["route_kind"] = np.full(t, int(planned), np.uint8)
-    ep["success"] = np.full(t, success)
-    return ep
 
 
 def load_demos(

@@ -1,12 +1,15 @@
-"""Episode-wise HDF5 writing shared by the demonstration and specialist datasets.
+"""Episodes of a batched rollout, and their HDF5 files (demonstrations, specialist data).
 
-Rows are control steps; whole episodes are appended and the ``frames`` / ``episodes``
-attributes are bumped last, so a killed writer leaves a file whose complete episodes are
-intact (the partly written tail is cut off on the next open).
+``EpisodeBuffers`` keeps each env's step rows until its episode ends and ``stack_episode``
+turns them into one episode's arrays. ``EpisodeWriter`` appends whole episodes to a file:
+rows are control steps, and the ``frames`` / ``episodes`` attributes are bumped last, so a
+killed writer leaves a file whose complete episodes are intact (the partly written tail is
+cut off on the next open).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +24,39 @@ class DatasetError(ValueError):
 
 
 Fields = dict[str, tuple[tuple[int, ...], type]]
+
+
+class EpisodeBuffers:
+    """Each env's step rows of a batched rollout, until its episode ends."""
+
+    def __init__(self, num_envs: int):
+        self._steps: list[list[dict[str, np.ndarray]]] = [[] for _ in range(num_envs)]
+
+    def append(self, step: Mapping[str, np.ndarray]) -> None:
+        """Add one batched step: row ``i`` of each (N, ...) array goes to env ``i`` (copied)."""
+        for i, rows in enumerate(self._steps):
+            rows.append({k: v[i].copy() for k, v in step.items()})
+
+    def pop(self, env: int) -> list[dict[str, np.ndarray]]:
+        """Env ``env``'s rows so far (its episode, when it has just ended); its buffer starts again."""
+        rows, self._steps[env] = self._steps[env], []
+        return rows
+
+
+def stack_episode(rows: list[dict[str, np.ndarray]], index: int, **per_episode: Any) -> dict[str, np.ndarray]:
+    """One episode's rows as (T, ...) arrays, plus markers and per-episode values.
+
+    Adds ``episode`` (= ``index``), ``first`` and ``done`` (its first and last step) and each
+    ``per_episode`` value repeated on every step; a writer stores only its schema's fields.
+    """
+    episode = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+    t = len(rows)
+    episode["episode"] = np.full(t, index, np.int32)
+    episode["first"] = np.arange(t) == 0
+    episode["done"] = np.arange(t) == t - 1
+    for key, value in per_episode.items():
+        episode[key] = np.full(t, value)
+    return episode
 
 
 class EpisodeWriter:

@@ -20,7 +20,7 @@ import torch
 from tensordict import TensorDict
 
 from compass.data.config import SpecialistRecordCfg
-from compass.data.episodes import EpisodeWriter, Fields, read_validated
+from compass.data.episodes import EpisodeBuffers, EpisodeWriter, Fields, read_validated, stack_episode
 from compass.policies.closed_loop import BasePolicy
 from compass.policies.compose import compose, residual_input
 from compass.policies.loading import load_specialist
@@ -79,7 +79,7 @@ def record_specialist(
         env = NavVecEnv(sim)
         base = BasePolicy(spec.base, env.num_envs)
         n = env.num_envs
-        buffers: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n)]
+        buffers = EpisodeBuffers(n)
         with torch.inference_mode():
             obs, _ = env.reset()
             stepped = base.step(obs)
@@ -96,35 +96,18 @@ def record_specialist(
                 dones = term | trunc
                 base.reset(dones)
                 stepped = base.step(obs)
-                for i in range(n):
-                    buffers[i].append({k: v[i].copy() for k, v in step.items()})
-                    if not bool(dones[i]):
-                        continue
+                buffers.append(step)
+                for i in torch.nonzero(dones).flatten().tolist():
+                    rows = buffers.pop(i)
                     if writer.episodes < cfg.episodes:
-                        writer.append(
-                            _episode(
-                                buffers[i], writer.episodes, bool(info["success"][i]), bool(info["fall"][i])
-                            )
-                        )
+                        success, fall = bool(info["success"][i]), bool(info["fall"][i])
+                        writer.append(stack_episode(rows, writer.episodes, success=success, fall=fall))
                         if progress is not None:
                             progress(writer.episodes, cfg.episodes)
-                    buffers[i] = []
         env.close()
     finally:
         writer.close()
     return out
-
-
-def _episode(
-    steps: list[dict[str, np.ndarray]], index: int, success: bool, fall: bool
-) -> dict[str, np.ndarray]:
-    ep = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
-    t = len(steps)
-    ep["episode"] = np.full(t, index, np.int32)
-    ep["done"] = np.arange(t) == t - 1
-    ep["success"] = np.full(t, success)
-    ep["fall"] = np.full(t, fall)
-    return ep
 
 
 def load_specialist_data(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

@@ -25,7 +25,7 @@ from compass import threads
 from compass.config import save_yaml, to_dict
 from compass.models.residual import DepthCritic, ResidualActor
 from compass.models.world_model import BaseNavigator
-from compass.policies.loading import load_base_policy
+from compass.policies.loading import load_base_policy, residual_actor
 from compass.policies.runs import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
 from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
@@ -50,9 +50,8 @@ def build_models(
     from rsl_rl.models import MLPModel
 
     obs = env.get_observations()
-    groups = {"actor": ["policy"], "critic": ["policy", "depth"] if cfg.depth_critic else ["policy"]}
-    std = cfg.init_std if cfg.residual else cfg.scratch_init_std
-    actor = ResidualActor(obs, groups, "actor", 3, base, init_std=std, zero_last_layer=cfg.residual)
+    groups = {"critic": ["policy", "depth"] if cfg.depth_critic else ["policy"]}
+    actor = residual_actor(base, cfg.residual, cfg.init_std if cfg.residual else cfg.scratch_init_std)
     critic: nn.Module
     if cfg.depth_critic:
         critic = DepthCritic(obs, groups, "critic", 1, pool=cfg.depth_critic_pool)
