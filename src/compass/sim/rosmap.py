@@ -18,7 +18,8 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from compass.config import ConfigError, load_yaml
-from compass.sim.scenes import Scene, SceneBuilder, check_scene_size
+from compass.sim.scenes.builder import Scene, SceneBuilder
+from compass.sim.scenes.files import check_scene_size
 from compass.sim.semantics import SemanticClass
 
 _MODES = ("trinary", "scale", "raw")
