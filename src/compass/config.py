@@ -18,6 +18,8 @@ from typing import Any, TypeVar
 
 import yaml
 
+from compass.files import atomic_output
+
 T = TypeVar("T")
 
 
@@ -193,8 +195,5 @@ def load_yaml(path: str | Path) -> Any:
 
 def save_yaml(data: Any, path: str | Path) -> None:
     """Write ``data`` (a config or plain data) as YAML, atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(yaml.safe_dump(to_dict(data), sort_keys=False))
-    tmp.replace(path)
+    with atomic_output(path) as tmp:
+        tmp.write_text(yaml.safe_dump(to_dict(data), sort_keys=False))

@@ -14,6 +14,7 @@ from typing import Any
 import torch
 
 from compass.config import ConfigError
+from compass.files import atomic_output
 from compass.policies.steps import STEP_OUTPUTS, BaseStep, build_step, example_inputs
 
 OPSET = 17
@@ -39,28 +40,26 @@ def write_onnx(step: BaseStep, info: dict[str, Any], out: str | Path, opset: int
     out = Path(out)
     inputs = example_inputs(info)
     names = list(inputs)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp.onnx")
     fastpath = torch.backends.mha.get_fastpath_enabled()
     torch.backends.mha.set_fastpath_enabled(False)  # the fused attention kernel has no ONNX symbolic
-    try:
-        with torch.no_grad(), warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # tracer chatter about shape checks baked in as constants
-            torch.onnx.export(
-                step,
-                tuple(inputs.values()),
-                str(tmp),
-                input_names=names,
-                output_names=list(STEP_OUTPUTS),
-                opset_version=opset,
-                dynamic_axes={n: {0: "batch"} for n in [*names, *STEP_OUTPUTS]},
-                dynamo=False,
-            )
-    finally:
-        torch.backends.mha.set_fastpath_enabled(fastpath)
-    model = onnx.load(str(tmp))
-    onnx.helper.set_model_props(model, {"compass": json.dumps(info)})
-    onnx.checker.check_model(model)
-    onnx.save(model, str(tmp))
-    tmp.replace(out)
+    with atomic_output(out) as tmp:
+        try:
+            with torch.no_grad(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # tracer chatter about shape checks baked in as constants
+                torch.onnx.export(
+                    step,
+                    tuple(inputs.values()),
+                    str(tmp),
+                    input_names=names,
+                    output_names=list(STEP_OUTPUTS),
+                    opset_version=opset,
+                    dynamic_axes={n: {0: "batch"} for n in [*names, *STEP_OUTPUTS]},
+                    dynamo=False,
+                )
+        finally:
+            torch.backends.mha.set_fastpath_enabled(fastpath)
+        model = onnx.load(str(tmp))
+        onnx.helper.set_model_props(model, {"compass": json.dumps(info)})
+        onnx.checker.check_model(model)
+        onnx.save(model, str(tmp))
     return out

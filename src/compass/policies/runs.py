@@ -13,7 +13,6 @@ No pickle is ever loaded: optimizer state is flattened into tensors plus JSON.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -24,6 +23,8 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from torch import nn
+
+from compass.files import atomic_output
 
 
 class CheckpointError(ValueError):
@@ -66,30 +67,25 @@ def save_checkpoint(
     """Write ``checkpoints/step_<step>`` atomically and point ``latest`` at it."""
     run_dir = Path(run_dir)
     ckpt_root = run_dir / "checkpoints"
-    ckpt_root.mkdir(parents=True, exist_ok=True)
     name = f"step_{step:07d}"
-    tmp = ckpt_root / f".{name}.tmp"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    save_file(
-        {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
-        str(tmp / "model.safetensors"),
-    )
-    info: dict[str, Any] = {"step": step, **(meta or {})}
-    if optimizer is not None:
-        tensors, opt_meta = _flatten_optimizer(optimizer)
-        save_file(tensors, str(tmp / "optimizer.safetensors"))
-        info["optimizer"] = opt_meta
-    extra = dict(extra_tensors or {})
-    extra["torch_rng"] = torch.get_rng_state()
-    save_file(extra, str(tmp / "extra.safetensors"))
-    (tmp / "meta.json").write_text(json.dumps(info, indent=1, default=str))
     final = ckpt_root / name
-    shutil.rmtree(final, ignore_errors=True)
-    os.replace(tmp, final)
-    latest_tmp = run_dir / ".latest.tmp"
-    latest_tmp.write_text(name)
-    os.replace(latest_tmp, run_dir / "latest")
+    with atomic_output(final) as tmp:
+        tmp.mkdir()
+        save_file(
+            {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+            str(tmp / "model.safetensors"),
+        )
+        info: dict[str, Any] = {"step": step, **(meta or {})}
+        if optimizer is not None:
+            tensors, opt_meta = _flatten_optimizer(optimizer)
+            save_file(tensors, str(tmp / "optimizer.safetensors"))
+            info["optimizer"] = opt_meta
+        extra = dict(extra_tensors or {})
+        extra["torch_rng"] = torch.get_rng_state()
+        save_file(extra, str(tmp / "extra.safetensors"))
+        (tmp / "meta.json").write_text(json.dumps(info, indent=1, default=str))
+    with atomic_output(run_dir / "latest") as tmp:
+        tmp.write_text(name)
     for old in sorted(p for p in ckpt_root.glob("step_*") if p.is_dir())[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
     return final

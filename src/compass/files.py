@@ -1,0 +1,41 @@
+"""Atomic writes: a file or folder appears at its path complete, or not at all.
+
+Torch-free and outside the layers (like ``compass.config``): every layer may import it.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+
+@contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same folder and suffix), moved onto ``path`` on success.
+
+    The caller writes a file there, or makes a folder there and fills it. When the block ends
+    without an error the temporary replaces ``path`` with ``os.replace``; a folder already at
+    ``path`` is removed first (``os.replace`` cannot replace a non-empty one). On any error,
+    ``KeyboardInterrupt`` included, the temporary is removed, ``path`` is left as it was and
+    the error propagates. Parent folders are created. The temporary is a hidden name unique to
+    this process and call (``.<stem>.<pid>-<8 hex>.partial<suffix>``), so concurrent writers of
+    one path never share it; the last to finish wins.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}-{uuid.uuid4().hex[:8]}.partial{path.suffix}")
+    try:
+        yield tmp
+        if tmp.is_dir() and path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        os.replace(tmp, path)
+    except BaseException:
+        if tmp.is_dir() and not tmp.is_symlink():
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            tmp.unlink(missing_ok=True)
+        raise
