@@ -16,13 +16,13 @@ from compass.cli import main
 from compass.sim.embodiments import Footprint
 from compass.sim.env import NavVecEnv, SimCfg
 from compass.sim.viz import (
-    _follow_window,
     footprint_outline,
     random_policy,
     record_video,
     render_view,
     scripted_policy,
 )
+from compass.sim.viz.video import _follow_window
 
 SMALL = ["--height", "32", "--width", "48"]
 
