@@ -100,8 +100,9 @@ def test_cli_refuses_bad_worker_flags() -> None:
 def test_parallel_evaluation_writes_what_the_serial_one_writes(tmp_path: Path, tiny_base_run: Path) -> None:
     """Two scenes x two robots on 2 Ray workers, 1 thread each == the same jobs in-process."""
     from compass import jobs, threads
-    from compass.pipeline import Cell, evaluate_cells
+    from compass.eval.cells import Cell, evaluate_cells
     from compass.presets import get_preset
+    from compass.sim.camera import CameraCfg
     from test_stage1 import TINY
 
     il = tiny_base_run
@@ -119,7 +120,7 @@ def test_parallel_evaluation_writes_what_the_serial_one_writes(tmp_path: Path, t
             if name == "serial":
                 threads.configure(1)
             cells = [Cell(il, emb, tmp_path / name / f"base_{emb}.json", scenes) for emb in ("carter", "h1")]
-            evaluate_cells(cfg, cells, workers)
+            evaluate_cells(cells, cfg.eval, CameraCfg(32, 48), workers)
             files[name] = {c.out.name: c.out.read_text() for c in cells}
             files[name] |= {
                 c.out.with_suffix(".csv").name: c.out.with_suffix(".csv").read_text() for c in cells

@@ -13,7 +13,7 @@ from compass.presets import get_preset
 def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import compass.pipeline as pipeline
+    import compass.pipeline.stages as pipeline
 
     real = pipeline.train_residual
 
@@ -109,26 +109,20 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
     assert rl_cfg["config"]["scene"] == "warehouse_mix"
 
 
-def test_evaluate_cell_adds_only_missing_scenes(tmp_path: Path, tiny_base_run: Path) -> None:
-    from compass.pipeline import cell_done, evaluate_cell
+def test_evaluate_cells_adds_only_missing_scenes(tmp_path: Path, tiny_base_run: Path) -> None:
+    from compass.eval.cells import Cell, cell_done, evaluate_cells
+    from compass.eval.config import EvalCfg
     from compass.sim.camera import CameraCfg
-    from test_stage1 import TINY
 
-    il = tiny_base_run
-    base = get_preset("quick")
-    cfg = replace(
-        base,
-        il=replace(base.il, model=TINY),
-        eval=replace(base.eval, trials=2, num_envs=2, scenes=("office",), held_out_scenes=()),
-    )
-    assert CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width) == CameraCfg(32, 48)
+    cfg = EvalCfg(trials=2, num_envs=2, scenes=("office",), held_out_scenes=())
+    camera = CameraCfg(32, 48)
     out = tmp_path / "results" / "base_h1.json"
-    evaluate_cell(cfg, il, "h1", out)
+    evaluate_cells([Cell(tiny_base_run, "h1", out, tuple(cfg.all_scenes))], cfg, camera)
     first = json.loads(out.read_text())["results"]
     assert [r["scene"] for r in first] == ["office"]
-    wider = replace(cfg, eval=replace(cfg.eval, held_out_scenes=("hospital",)))
-    assert cell_done(cfg, out) and not cell_done(wider, out)
-    evaluate_cell(wider, il, "h1", out)
+    wider = replace(cfg, held_out_scenes=("hospital",))
+    assert cell_done(out, cfg.all_scenes) and not cell_done(out, wider.all_scenes)
+    evaluate_cells([Cell(tiny_base_run, "h1", out, tuple(wider.all_scenes))], wider, camera)
     merged = json.loads(out.read_text())["results"]
     assert [r["scene"] for r in merged] == ["office", "hospital"] and merged[0] == first[0]
     rows = out.with_suffix(".csv").read_text().splitlines()

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from compass.files import atomic_output
 from compass.policies.closed_loop import Policy
 from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
@@ -247,10 +248,8 @@ def evaluate(
 
 def write_report(report: dict[str, Any], records: list[dict[str, Any]], out: Path) -> None:
     """The JSON report (``policy``, ``embodiment``, ``results``) atomically, and its per-trial CSV."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(out.suffix + ".tmp")
-    tmp.write_text(json.dumps(report, indent=1))
-    tmp.replace(out)
+    with atomic_output(out) as tmp:
+        tmp.write_text(json.dumps(report, indent=1))
     write_trials_csv(records, out.with_suffix(".csv"))
 
 
@@ -272,12 +271,12 @@ def closed_loop(policy: Policy) -> Callable[[Mapping[str, torch.Tensor], NavVecE
 
 
 def write_trials_csv(records: list[dict[str, Any]], path: Path) -> None:
-    """Per-trial rows (scene, trial, success, collision, fall, timeout, travel time, return, route blocked)."""
+    """Per-trial rows (scene, trial, success, collision, fall, timeout, travel time, return, route blocked), atomically."""
     import csv
 
     if not records:
         return
-    with path.open("w", newline="") as f:
+    with atomic_output(path) as tmp, tmp.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(records[0]))
         writer.writeheader()
         writer.writerows(records)

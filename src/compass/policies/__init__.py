@@ -1,6 +1,7 @@
 """A run folder becomes a policy: one home for loading, composing and stepping trained models.
 
-Layers, each importing only those before it (``tests/test_layers.py`` checks)::
+Layers, each importing only those before it (the import-linter contracts in pyproject.toml,
+checked by ``make lint``)::
 
     sim <- teacher <- models <- policies <- train / data / eval / export <- pipeline <- cli
 
