@@ -78,7 +78,8 @@ def _eval(scale: float) -> float:
     from compass.models.world_model import BaseNavigator, WorldModelCfg
     from compass.policies.closed_loop import BasePolicy
     from compass.sim.camera import CameraCfg
-    from compass.sim.env import NavVecEnv, SimCfg
+    from compass.sim.env import NavVecEnv
+    from compass.sim.simcfg import SimCfg
 
     mc = WorldModelCfg()
     torch.manual_seed(0)

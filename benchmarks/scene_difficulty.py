@@ -18,8 +18,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
 from compass.sim.scenes import EVAL_FAMILIES
+from compass.sim.simcfg import SimCfg
 
 
 def blocked_fractions(

@@ -16,7 +16,8 @@ import time
 import torch
 
 from compass.sim.camera import CameraCfg
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
+from compass.sim.simcfg import SimCfg
 
 
 def measure(num_envs: int, seconds: float, scene: str, height: int, width: int, embodiment: str) -> dict:

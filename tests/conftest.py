@@ -7,7 +7,8 @@ import torch
 import yaml
 
 from compass.sim.camera import CameraCfg
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
+from compass.sim.simcfg import SimCfg
 
 torch.set_num_threads(1)
 

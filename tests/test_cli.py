@@ -14,7 +14,8 @@ import yaml
 from compass import __version__
 from compass.cli import main
 from compass.sim.embodiments import Footprint
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
+from compass.sim.simcfg import SimCfg
 from compass.sim.viz import (
     _follow_window,
     footprint_outline,

@@ -7,8 +7,9 @@ import pytest
 import torch
 
 from compass.sim.camera import CameraCfg
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
 from compass.sim.scenes import EVAL_FAMILIES
+from compass.sim.simcfg import SimCfg
 from conftest import make_env, write_scene
 
 

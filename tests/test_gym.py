@@ -9,8 +9,9 @@ from gymnasium.utils.env_checker import check_env
 
 from compass.sim.camera import CameraCfg
 from compass.sim.embodiments import builtin_embodiments
-from compass.sim.env import POLICY_KEYS, PRIVILEGED_KEYS, SimCfg
+from compass.sim.env import POLICY_KEYS, PRIVILEGED_KEYS
 from compass.sim.gym_env import NavGymEnv, NavGymVectorEnv, register_envs
+from compass.sim.simcfg import SimCfg
 
 SMALL = {"camera_height": 16, "camera_width": 24}
 POOL = SimCfg(pool_size=2)

@@ -6,8 +6,9 @@ import yaml
 
 from compass.config import ConfigError
 from compass.sim.embodiments import builtin_embodiments, get_embodiment, load_embodiment
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
 from compass.sim.scenes import SCENE_FAMILIES, load_scene_file, make_scene
+from compass.sim.simcfg import SimCfg
 
 ROBOT = {
     "name": "my_bot",

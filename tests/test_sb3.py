@@ -7,8 +7,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecMonitor
 
 from compass.sim.camera import CameraCfg
-from compass.sim.env import SimCfg
 from compass.sim.sb3_env import NavSB3VecEnv
+from compass.sim.simcfg import SimCfg
 
 SIM = SimCfg(pool_size=1, scene="office", camera=CameraCfg(48, 64), episode_length=12)
 

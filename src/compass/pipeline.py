@@ -360,7 +360,8 @@ def _video_path(root: Path, model: str, embodiment: str) -> Path:
 def video_job(cfg: PipelineCfg, policy_dir: Path, embodiment: str, out: Path) -> None:
     """One benchmark video: camera view + top-down map of ``policy_dir`` driving ``embodiment``."""
     from compass.eval.evaluate import closed_loop
-    from compass.sim.env import NavVecEnv, SimCfg
+    from compass.sim.env import NavVecEnv
+    from compass.sim.simcfg import SimCfg
     from compass.sim.viz import record_video
 
     _, factory = policy_factory(str(policy_dir))

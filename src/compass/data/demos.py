@@ -46,7 +46,8 @@ import torch
 from compass.data.episodes import DatasetError as DatasetError  # re-exported for callers
 from compass.data.episodes import EpisodeWriter, read_validated
 from compass.sim.camera import CameraCfg
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
+from compass.sim.simcfg import SimCfg
 from compass.teacher.controller import Teacher, TeacherCfg
 
 

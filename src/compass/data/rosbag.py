@@ -194,8 +194,9 @@ def record_sim_bag(
     from compass.eval.play import NavigatorPolicy, model_camera
     from compass.policies.closed_loop import TeacherPolicy
     from compass.sim.camera import CameraCfg
-    from compass.sim.env import NavVecEnv, SimCfg
+    from compass.sim.env import NavVecEnv
     from compass.sim.locomotion import integrate_pose
+    from compass.sim.simcfg import SimCfg
 
     out = Path(out)
     camera = CameraCfg(*model_camera(model)) if model is not None else CameraCfg()

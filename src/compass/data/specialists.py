@@ -24,7 +24,8 @@ from compass.data.episodes import EpisodeWriter, Fields, read_validated
 from compass.policies.closed_loop import BasePolicy
 from compass.policies.compose import compose, residual_input
 from compass.policies.loading import load_specialist
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
+from compass.sim.simcfg import SimCfg
 
 
 @dataclass(frozen=True)

@@ -31,19 +31,17 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from compass.config import ConfigError
-from compass.sim.camera import Appearance, CameraCfg, Shader, world_rays
+from compass.sim.camera import Appearance, Shader, world_rays
 from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.sim.locomotion import LocomotionModel, integrate_pose
-from compass.sim.mapping import check_mismatch, default_mismatch, planner_scene
+from compass.sim.mapping import default_mismatch, planner_scene
 from compass.sim.occupancy import (
-    DEFAULT_RESOLUTION,
     OccupancyMap,
     connected_components,
     occupancy_for,
@@ -55,98 +53,12 @@ from compass.sim.planner import RoutePlanner
 from compass.sim.raycast import RayEngine, build_world, make_ray_engine
 from compass.sim.rewards import REWARD_TERMS, StepState
 from compass.sim.scenes import Scene, make_scene
-
-ROUTE_KINDS = ("planned", "oracle", "straight")
-"""``SimCfg.route`` values: A* on the building's map (default), on the true map, the straight line."""
+from compass.sim.simcfg import SimCfg
 
 POLICY_KEYS = ("rgb", "speed", "route", "route_mask", "goal_heading", "prev_action")
 """Observations a real robot has; policies may read only these."""
 PRIVILEGED_KEYS = ("depth", "semantics", "pose", "goal")
 """Observations only a simulator has (critics, teachers, tests)."""
-
-
-def _default_rewards() -> dict[str, float]:
-    return {"progress": 10.0, "goal_reached": 200.0, "collision": -100.0, "fall": -100.0}
-
-
-@dataclass(frozen=True)
-class SimCfg:
-    """Configuration of ``NavVecEnv``."""
-
-    num_envs: int = 16
-    embodiment: str = "carter"
-    """Built-in embodiment name or path to a robot YAML."""
-    scene: str = "training_mix"
-    """Scene family name, or a path to a scene YAML/JSON or ROS ``map.yaml``."""
-    pool_size: int = 8
-    """Scene instances in the world; each episode draws one."""
-    camera: CameraCfg = field(default_factory=CameraCfg)
-    dt: float = 0.1
-    episode_length: int = 256
-    substeps: int = 2
-    """Collision checks per control step (avoids tunnelling through thin posts)."""
-    goal_min_distance: float = 2.0
-    goal_max_distance: float = 5.0
-    clearance: float = 0.5
-    """Minimum distance from start and goal to any obstacle, metres."""
-    start_heading_spread: float | None = None
-    """If set, the start yaw is the bearing to the goal +- this (radians), not uniform: an easy
-    start (e.g. the trivial scene of the PPO test)."""
-    success_radius: float = 0.5
-    success_speed: float = 0.1
-    success_yaw_rate: float = 0.1
-    heading_tolerance: float | None = None
-    """If set, success also needs |goal yaw - yaw| below this (radians)."""
-    reward_weights: dict[str, float] = field(default_factory=_default_rewards)
-    route_segments: int = 10
-    segment_length: float = 1.0
-    route: Literal["planned", "oracle", "straight"] = "planned"
-    """``planned`` (default): the rest of an A* path on the building's map (which misses or
-    misplaces some movable objects, ``map_mismatch``), on the embodiment's own inflated grid,
-    replanned on that map when the robot strays (the design's hierarchical stack;
-    ``compass.sim.planner``). ``oracle``: the same on the true map. ``straight``: the line
-    robot->goal (the paper's simplified route)."""
-    map_mismatch: float | None = None
-    """Share of movable objects the building's map misses or misplaces, in [0, 1]; 0 = the
-    true map, None = the family's default (``compass.sim.mapping.MAP_MISMATCH``)."""
-    blocked_share: float | None = None
-    """Training only, with ``route="planned"``: the share of episodes whose first route runs
-    into something the map misses (each episode's task is redrawn in its scene instance, up
-    to ``blocked_tries`` times, until its route is blocked or clear as drawn; the family mix
-    stays). None: tasks as they come (evaluation)."""
-    blocked_tries: int = 16
-    occupancy_resolution: float = DEFAULT_RESOLUTION
-    ray_backend: str = "embree"
-    ray_threads: int | None = None
-    falls: bool = True
-    """False: no robot falls, whatever its gait's limits (a curriculum aid: under a fresh
-    policy's random commands, e.g. Stable-Baselines3's initial N(0, 1) actions, a legged robot
-    otherwise falls within a few steps and every episode is a fall)."""
-    render: bool = True
-    """Set False to skip the camera (e.g. a teacher that needs no images)."""
-    final_observation: bool = True
-    """Put the last observation of each finished episode in ``infos["final_obs"]``."""
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.num_envs < 1 or self.pool_size < 1 or self.episode_length < 1:
-            raise ValueError("num_envs, pool_size and episode_length must be >= 1")
-        if not 0 < self.goal_min_distance <= self.goal_max_distance:
-            raise ValueError("need 0 < goal_min_distance <= goal_max_distance")
-        if self.map_mismatch is not None:
-            check_mismatch(self.map_mismatch)
-        if self.blocked_share is not None:
-            if not 0.0 <= self.blocked_share <= 1.0:
-                raise ValueError(f"blocked_share must be in [0, 1], got {self.blocked_share}")
-            if self.route != "planned":
-                raise ValueError("blocked_share needs route='planned' (only a map route can be blocked)")
-        if self.blocked_tries < 1:
-            raise ValueError("blocked_tries must be >= 1")
-        if self.start_heading_spread is not None and not 0 <= self.start_heading_spread <= np.pi:
-            raise ValueError("start_heading_spread must be in [0, pi] radians")
-        unknown = sorted(set(self.reward_weights) - set(REWARD_TERMS))
-        if unknown:
-            raise ValueError(f"unknown reward term '{unknown[0]}' (known: {', '.join(REWARD_TERMS)})")
 
 
 @dataclass

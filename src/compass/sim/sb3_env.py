@@ -28,8 +28,8 @@ import gymnasium
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from compass.sim.env import SimCfg
 from compass.sim.gym_env import FLAG_KEYS, as_actions, make_sim, obs_to_numpy
+from compass.sim.simcfg import SimCfg
 
 
 class NavSB3VecEnv(VecEnv):

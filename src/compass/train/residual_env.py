@@ -17,7 +17,8 @@ from tensordict import TensorDict
 
 from compass.models.world_model import BaseNavigator, WorldState
 from compass.policies.compose import compose, residual_input
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
+from compass.sim.simcfg import SimCfg
 
 
 class ResidualNavEnv(VecEnv):

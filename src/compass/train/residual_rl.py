@@ -29,7 +29,7 @@ from compass.policies.loading import load_base_policy
 from compass.policies.runs import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
 from compass.progress import progress_bar
 from compass.sim.camera import CameraCfg
-from compass.sim.env import SimCfg
+from compass.sim.simcfg import SimCfg
 from compass.train.distributed import Rank, check_in_sync
 from compass.train.residual_env import ResidualNavEnv
 
