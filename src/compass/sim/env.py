@@ -1,9 +1,10 @@
 """NavVecEnv: N point-to-point navigation envs stepped together at 10 Hz.
 
 Every env runs one embodiment in one of a pool of scene instances that share one ray-cast
-world. ``step`` takes (N, 3) commands (vx m/s, vy m/s, wz rad/s), applies them through the
-embodiment's locomotion model, checks collision and falls, computes rewards, resets
-finished envs automatically and renders every camera in one ray-engine call.
+world (``compass.sim.instances``). ``step`` takes (N, 3) commands (vx m/s, vy m/s, wz rad/s),
+applies them through the embodiment's locomotion model, checks collision and falls, computes
+rewards, resets finished envs automatically with a new task each and
+renders every camera in one ray-engine call. ``compass.sim.simcfg.SimCfg`` configures it.
 
 Observations (a dict of torch tensors, N first):
 
@@ -28,10 +29,8 @@ key                shape / dtype       meaning
 
 from __future__ import annotations
 
-import functools
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -39,83 +38,18 @@ import torch
 from compass.config import ConfigError
 from compass.sim.camera import Appearance, Shader, world_rays
 from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.sim.instances import SceneInstance, make_pool
 from compass.sim.locomotion import LocomotionModel, integrate_pose
-from compass.sim.mapping import default_mismatch, planner_scene
-from compass.sim.occupancy import (
-    OccupancyMap,
-    connected_components,
-    occupancy_for,
-    segment_blocked,
-    traversable,
-    traversal_radius,
-)
+from compass.sim.occupancy import traversal_radius
 from compass.sim.planner import RoutePlanner
-from compass.sim.raycast import RayEngine, build_world, make_ray_engine
+from compass.sim.raycast import RayEngine, World, make_ray_engine
 from compass.sim.rewards import REWARD_TERMS, StepState
-from compass.sim.scenes import Scene, make_scene
 from compass.sim.simcfg import SimCfg
 
 POLICY_KEYS = ("rgb", "speed", "route", "route_mask", "goal_heading", "prev_action")
 """Observations a real robot has; policies may read only these."""
 PRIVILEGED_KEYS = ("depth", "semantics", "pose", "goal")
 """Observations only a simulator has (critics, teachers, tests)."""
-
-
-@dataclass
-class SceneInstance:
-    """A scene with its embodiment-specific maps, precomputed for sampling and collision."""
-
-    scene: Scene
-    omap: OccupancyMap
-    components: np.ndarray
-    valid_cells: np.ndarray
-    """(K,) flat indices of cells where a start or goal may be placed."""
-    map: OccupancyMap
-    """The building's map for this robot (what planners see): ``omap`` minus or with
-    misplaced movable objects (``compass.sim.mapping``); ``omap`` itself when they agree."""
-    unmapped: np.ndarray
-    """(U,) ids of the movable objects that ``map`` misses or misplaces."""
-
-    @functools.cached_property
-    def traversable(self) -> np.ndarray:
-        """(H, W) bool: cells where the robot's centre may go (``components > 0``)."""
-        return self.components > 0
-
-    def free_span(self) -> float:
-        """Diagonal (m) of the box round the cells a start or goal may use (0: none)."""
-        if self.valid_cells.size == 0:
-            return 0.0
-        rows, cols = np.divmod(self.valid_cells, self.omap.shape[1])
-        return float(np.hypot(np.ptp(rows), np.ptp(cols)) * self.omap.resolution)
-
-    def line_blocked(self, start: np.ndarray, goal: np.ndarray) -> bool:
-        """Whether the straight line start->goal leaves the robot's traversable cells."""
-        return bool(segment_blocked(self.traversable, self.omap, start[None, :2], goal[None, :2])[0])
-
-    def path_blocked(self, path: np.ndarray) -> bool:
-        """Whether a polyline (K, 2) leaves the robot's traversable cells of the true world."""
-        if len(path) < 2:
-            return False
-        return bool(segment_blocked(self.traversable, self.omap, path[:-1], path[1:]).any())
-
-
-def prepare_instance(
-    scene: Scene, embodiment: Embodiment, cfg: SimCfg, rng: np.random.Generator | None = None
-) -> SceneInstance:
-    """Occupancy, connectivity, valid start/goal cells and the planner map of ``scene``.
-
-    ``rng`` draws the map's mismatch (which movable objects it misses); None: the true map.
-    """
-    omap = occupancy_for(scene, embodiment, cfg.occupancy_resolution)
-    components = connected_components(traversable(omap, embodiment))
-    need = max(cfg.clearance, embodiment.footprint.circumscribed_radius + 0.05)
-    valid = (omap.sdf >= need) & (components > 0)
-    mismatch = default_mismatch(scene) if cfg.map_mismatch is None else cfg.map_mismatch
-    mapped, unmapped = planner_scene(
-        scene, mismatch if rng is not None else 0.0, rng or np.random.default_rng()
-    )
-    pmap = occupancy_for(mapped, embodiment, cfg.occupancy_resolution) if unmapped.size else omap
-    return SceneInstance(scene, omap, components, np.flatnonzero(valid), pmap, unmapped)
 
 
 class NavVecEnv:
@@ -160,26 +94,9 @@ class NavVecEnv:
     # ------------------------------------------------------------------ scene pool
     def build_pool(self, seed: int) -> None:
         """(Re)generate the scene instances and the ray-cast world (the expensive part)."""
-        self._pool_seed = seed
-        rng = np.random.default_rng([seed, 7919])
-        scenes = [make_scene(self.cfg.scene, rng) for _ in range(self.cfg.pool_size)]
-        map_rng = np.random.default_rng([seed, 104729])
-        self.instances = [prepare_instance(s, self.embodiment, self.cfg, map_rng) for s in scenes]
-        for i, inst in enumerate(self.instances):
-            if inst.valid_cells.size == 0:
-                raise ConfigError(
-                    f"scene instance {i} of '{self.cfg.scene}' has no free space for {self.embodiment.name}"
-                )
-            span = inst.free_span()
-            if span < self.cfg.goal_min_distance:
-                raise ConfigError(
-                    f"scene '{self.cfg.scene}' is too small for a {self.cfg.goal_min_distance:g}-"
-                    f"{self.cfg.goal_max_distance:g} m task for {self.embodiment.name}: its free space "
-                    f"({self.cfg.clearance:g} m from obstacles) spans {span:.1f} m"
-                )
+        self.pool = make_pool(self.cfg, self.embodiment, seed)
         if self.engine is not None:
             self.engine.close()
-        self.world = build_world(scenes)
         self.engine = (
             make_ray_engine(self.world, self.cfg.ray_backend, self.cfg.ray_threads)
             if self.cfg.render
@@ -187,28 +104,21 @@ class NavVecEnv:
         )
         self.shader = Shader(self.world, self.cfg.camera)
         self.appearance = Appearance.sample(self.rng, self.num_envs)
-        h = max(i.omap.shape[0] for i in self.instances)
-        w = max(i.omap.shape[1] for i in self.instances)
-        occ = torch.ones(len(self.instances), h, w, dtype=torch.bool)
-        for k, inst in enumerate(self.instances):
-            occ[k, : inst.omap.shape[0], : inst.omap.shape[1]] = torch.from_numpy(inst.omap.occupied)
-        self._occ = occ
-        self._sdf: torch.Tensor | None = None
-        if "proximity" in self.cfg.reward_weights:
-            sdf = torch.zeros(len(self.instances), h, w)
-            for k, inst in enumerate(self.instances):
-                sdf[k, : inst.omap.shape[0], : inst.omap.shape[1]] = torch.from_numpy(inst.omap.sdf)
-            self._sdf = sdf
-        self._occ_origin = torch.tensor([i.omap.origin for i in self.instances], dtype=torch.float32)
-        self._occ_shape = torch.tensor([i.omap.shape for i in self.instances])
-        self._footprint = torch.from_numpy(
-            self.embodiment.footprint.sample_points(self.cfg.occupancy_resolution)
-        )
         if self.planner is not None:
             oracle = self.cfg.route == "oracle"
             self.planner.set_maps([inst.omap if oracle else inst.map for inst in self.instances])
 
-    # ------------------------------------------------------------------ task sampling
+    @property
+    def instances(self) -> list[SceneInstance]:
+        """The pool's scene instances (``self.instance`` indexes them)."""
+        return self.pool.instances
+
+    @property
+    def world(self) -> World:
+        """The ray-cast world holding every instance of the pool."""
+        return self.pool.world
+
+    # ------------------------------------------------------------------ episodes
     def _sample_task(self, inst_id: int) -> tuple[np.ndarray, np.ndarray]:
         """A collision-free start pose and a reachable goal pose 2-5 m away (scene frame)."""
         inst = self.instances[inst_id]
@@ -271,7 +181,7 @@ class NavVecEnv:
 
     def reset(self, seed: int | None = None) -> tuple[dict[str, torch.Tensor], dict]:
         """Reset every env; with a seed, the whole env (scenes included) is reseeded."""
-        if seed is not None and seed != self._pool_seed:
+        if seed is not None and seed != self.pool.seed:
             self.rng = np.random.default_rng(seed)
             self.generator.manual_seed(seed)
             self.build_pool(seed)
@@ -320,28 +230,10 @@ class NavVecEnv:
         return self.observe()
 
     # ------------------------------------------------------------------ physics
-    def _footprint_cells(
-        self, pose: torch.Tensor, instance: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Grid (instance, row, col) of every footprint sample point (N, P), and inside-grid."""
-        pts = self._footprint
-        c, s = torch.cos(pose[:, 2:3]), torch.sin(pose[:, 2:3])
-        wx = pose[:, 0:1] + c * pts[:, 0] - s * pts[:, 1]
-        wy = pose[:, 1:2] + s * pts[:, 0] + c * pts[:, 1]
-        origin = self._occ_origin[instance]
-        res = self.cfg.occupancy_resolution
-        col = torch.floor((wx - origin[:, 0:1]) / res).long()
-        row = torch.floor((wy - origin[:, 1:2]) / res).long()
-        shape = self._occ_shape[instance]
-        inside = (row >= 0) & (row < shape[:, 0:1]) & (col >= 0) & (col < shape[:, 1:2])
-        inst = instance[:, None].expand_as(row)
-        h, w = self._occ.shape[1:]
-        return inst, row.clamp(0, h - 1), col.clamp(0, w - 1), inside
-
     @property
     def grid_shape(self) -> tuple[int, int]:
         """(H, W) of the stacked occupancy grids (the largest instance's grid)."""
-        h, w = self._occ.shape[1:]
+        h, w = self.pool.occupied.shape[1:]
         return int(h), int(w)
 
     def collides(
@@ -352,21 +244,14 @@ class NavVecEnv:
         ``grids`` (N, H, W) checks against one occupancy grid per row instead of the true
         world (e.g. a teacher's believed map), in the frame of each row's instance.
         """
-        inst, row, col, inside = self._footprint_cells(pose, instance)
-        if grids is None:
-            return (self._occ[inst, row, col] | ~inside).any(dim=1)
-        rows = torch.arange(pose.shape[0])[:, None].expand_as(row)
-        return (grids[rows, row, col] | ~inside).any(dim=1)
+        return self.pool.collides(pose, instance, grids)
 
     def clearance(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
         """(N,) distance (m) from the footprint at ``pose`` to the nearest obstacle (0 outside the map).
 
         Needs the SDF grids, which are kept only when the ``proximity`` reward term is on.
         """
-        if self._sdf is None:
-            raise RuntimeError("clearance needs SimCfg.reward_weights to include 'proximity'")
-        inst, row, col, inside = self._footprint_cells(pose, instance)
-        return torch.where(inside, self._sdf[inst, row, col], 0.0).amin(dim=1).clamp_min(0.0)
+        return self.pool.clearance(pose, instance)
 
     def _validate_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
         a = torch.as_tensor(actions, dtype=torch.float32)
@@ -423,7 +308,7 @@ class NavVecEnv:
                 torch.cos(self.goal[:, 2] - self.pose[:, 2]),
             )
             reached &= err.abs() < cfg.heading_tolerance
-        clearance = self.clearance(self.pose, self.instance) if self._sdf is not None else None
+        clearance = self.clearance(self.pose, self.instance) if self.pool.sdf is not None else None
         state = StepState(prev_distance, self.distance, reached, collided, fell & ~collided, clearance)
         rewards = torch.zeros(self.num_envs)
         terms = {}

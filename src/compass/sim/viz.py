@@ -30,7 +30,8 @@ from PIL import Image
 
 from compass.sim.camera import FAR, NEAR
 from compass.sim.embodiments import Footprint
-from compass.sim.env import NavVecEnv, SceneInstance
+from compass.sim.env import NavVecEnv
+from compass.sim.instances import SceneInstance
 from compass.sim.occupancy import traversable
 from compass.sim.semantics import PALETTE, SemanticClass
 
