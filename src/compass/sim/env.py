@@ -3,7 +3,7 @@
 Every env runs one embodiment in one of a pool of scene instances that share one ray-cast
 world (``compass.sim.instances``). ``step`` takes (N, 3) commands (vx m/s, vy m/s, wz rad/s),
 applies them through the embodiment's locomotion model, checks collision and falls, computes
-rewards, resets finished envs automatically with a new task each and
+rewards, resets finished envs automatically with a new task each (``compass.sim.tasks``) and
 renders every camera in one ray-engine call. ``compass.sim.simcfg.SimCfg`` configures it.
 
 Observations (a dict of torch tensors, N first):
@@ -35,7 +35,6 @@ import time
 import numpy as np
 import torch
 
-from compass.config import ConfigError
 from compass.sim.camera import Appearance, Shader, world_rays
 from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.sim.instances import SceneInstance, make_pool
@@ -45,6 +44,7 @@ from compass.sim.planner import RoutePlanner
 from compass.sim.raycast import RayEngine, World, make_ray_engine
 from compass.sim.rewards import REWARD_TERMS, StepState
 from compass.sim.simcfg import SimCfg
+from compass.sim.tasks import draw_task
 
 POLICY_KEYS = ("rgb", "speed", "route", "route_mask", "goal_heading", "prev_action")
 """Observations a real robot has; policies may read only these."""
@@ -119,57 +119,29 @@ class NavVecEnv:
         return self.pool.world
 
     # ------------------------------------------------------------------ episodes
-    def _sample_task(self, inst_id: int) -> tuple[np.ndarray, np.ndarray]:
-        """A collision-free start pose and a reachable goal pose 2-5 m away (scene frame)."""
-        inst = self.instances[inst_id]
-        omap, cfg = inst.omap, self.cfg
-        h, w = omap.shape
-        for _ in range(50):
-            cell = int(inst.valid_cells[self.rng.integers(inst.valid_cells.size)])
-            r, c = divmod(cell, w)
-            start = omap.cell_to_world(r, c)
-            comp = inst.components[r, c]
-            d = self.rng.uniform(*self.goal_distance_range, 64)
-            a = self.rng.uniform(-np.pi, np.pi, 64)
-            cand = start + np.stack([d * np.cos(a), d * np.sin(a)], axis=1)
-            gr, gc = omap.world_to_cell(cand)
-            inside = (gr >= 0) & (gr < h) & (gc >= 0) & (gc < w)
-            ok = np.zeros(64, dtype=bool)
-            flat = gr[inside] * w + gc[inside]
-            ok[inside] = np.isin(flat, inst.valid_cells) & (inst.components.ravel()[flat] == comp)
-            if ok.any():
-                k = int(np.argmax(ok))
-                goal = omap.cell_to_world(gr[k], gc[k])
-                yaws = self.rng.uniform(-np.pi, np.pi, 2)
-                yaw = yaws[0]
-                if cfg.start_heading_spread is not None:
-                    bearing = np.arctan2(goal[1] - start[1], goal[0] - start[0])
-                    yaw = bearing + yaws[0] / np.pi * cfg.start_heading_spread
-                return np.array([*start, yaw]), np.array([*goal, yaws[1]])
-        raise ConfigError(
-            f"scene '{cfg.scene}' (instance {inst_id}): found no start with a reachable goal "
-            f"{cfg.goal_min_distance:g}-{cfg.goal_max_distance:g} m away in 50 tries; its free "
-            f"space is too small or too split for {self.embodiment.name}"
-        )
-
     def _reset_envs(self, env_ids: torch.Tensor) -> None:
         if env_ids.numel() == 0:
             return
         ids = env_ids.tolist()
         self.map_blocked[env_ids] = False
         self._preplanned[env_ids] = False
-        share = self.cfg.blocked_share
         for i in ids:
-            want = None if share is None else bool(self.rng.random() < share)
-            inst = int(self.rng.integers(len(self.instances)))  # tasks are redrawn, the scene is not
-            for _ in range(1 if want is None else self.cfg.blocked_tries):
-                start, goal = self._sample_task(inst)
-                if want is None or self._plan_first(i, start, goal, inst) == want:
-                    break
-            self.instance[i] = inst
-            self.pose[i] = torch.from_numpy(start).float()
-            self.goal[i] = torch.from_numpy(goal).float()
-            self.route_blocked[i] = self.instances[inst].line_blocked(start, goal)
+            task = draw_task(
+                self.rng,
+                self.instances,
+                self.cfg,
+                self.goal_distance_range,
+                planner=self.planner,
+                env_id=i,
+                robot=self.embodiment.name,
+            )
+            if task.map_blocked is not None:  # planned when drawn
+                self.map_blocked[i] = task.map_blocked
+                self._preplanned[i] = True
+            self.instance[i] = task.instance
+            self.pose[i] = torch.from_numpy(task.start).float()
+            self.goal[i] = torch.from_numpy(task.goal).float()
+            self.route_blocked[i] = self.instances[task.instance].line_blocked(task.start, task.goal)
         self.loco.reset(env_ids)
         self.prev_action[env_ids] = 0.0
         self.step_count[env_ids] = 0
@@ -429,15 +401,6 @@ class NavVecEnv:
             "goal": goal.clone(),
             **images,
         }
-
-    def _plan_first(self, i: int, start: np.ndarray, goal: np.ndarray, inst: int) -> bool:
-        """Plan env ``i``'s first route for a drawn task; whether the world blocks it."""
-        assert self.planner is not None
-        path = self.planner.plan(i, start, goal, inst)
-        blocked = self.instances[inst].path_blocked(path)
-        self.map_blocked[i] = blocked
-        self._preplanned[i] = True
-        return blocked
 
     def _update_plans(self) -> None:
         """Replan where needed; flag fresh episodes whose route the world blocks."""
