@@ -46,7 +46,8 @@ from compass.data.config import RecordCfg
 from compass.data.episodes import DatasetError as DatasetError  # re-exported for callers
 from compass.data.episodes import EpisodeBuffers, EpisodeWriter, read_validated, stack_episode
 from compass.sim.camera import CameraCfg
-from compass.sim.env import NavVecEnv, SimCfg
+from compass.sim.env import NavVecEnv
+from compass.sim.simcfg import SimCfg
 from compass.teacher.controller import Teacher, TeacherCfg
 
 

@@ -11,7 +11,7 @@ from typing import Literal
 
 from compass.models.config import WorldModelCfg
 from compass.sim.camera import CameraCfg
-from compass.sim.env import SimCfg
+from compass.sim.simcfg import SimCfg
 
 
 @dataclass(frozen=True)
