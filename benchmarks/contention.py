@@ -81,9 +81,8 @@ def _eval(scale: float) -> float:
     from compass.models.config import WorldModelCfg
     from compass.models.world_model import BaseNavigator
     from compass.policies.closed_loop import BasePolicy
-    from compass.sim.camera import CameraCfg
     from compass.sim.env import NavVecEnv
-    from compass.sim.simcfg import SimCfg
+    from compass.sim.simcfg import CameraCfg, SimCfg
 
     mc = WorldModelCfg()
     torch.manual_seed(0)

@@ -17,7 +17,7 @@ import time
 from compass.eval.evaluate import evaluate_scene
 from compass.policies.closed_loop import policy_factory
 from compass.presets import get_preset
-from compass.sim.camera import CameraCfg
+from compass.sim.simcfg import CameraCfg
 
 
 def main() -> None:

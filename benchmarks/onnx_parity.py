@@ -18,9 +18,8 @@ import torch
 from compass.eval.play import NavigatorPolicy
 from compass.export import export_onnx
 from compass.policies.closed_loop import policy_factory
-from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 
 
 def parity(run: str, embodiment: str, export_for: str | None, steps: int, out_dir: Path) -> dict:

@@ -28,7 +28,7 @@ from pathlib import Path
 from compass import jobs, threads
 from compass.eval.cells import Cell, evaluate_cells
 from compass.presets import get_preset
-from compass.sim.camera import CameraCfg
+from compass.sim.simcfg import CameraCfg
 
 
 def _files(folder: Path) -> dict[str, str]:

@@ -15,9 +15,8 @@ import time
 
 import torch
 
-from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 
 
 def measure(num_envs: int, seconds: float, scene: str, height: int, width: int, embodiment: str) -> dict:

@@ -6,9 +6,8 @@ import pytest
 import torch
 import yaml
 
-from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 
 torch.set_num_threads(1)
 

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import torch
 
-from compass.sim.camera import CameraCfg, world_rays, world_rays_reference
+from compass.sim.camera import world_rays, world_rays_reference
 from compass.sim.semantics import SemanticClass
+from compass.sim.simcfg import CameraCfg
 from conftest import make_env, write_scene
 
 

@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv
 from compass.sim.scenes import EVAL_FAMILIES
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 from conftest import make_env, write_scene
 
 

@@ -26,9 +26,8 @@ from compass.models.world_model import WorldState
 from compass.policies.closed_loop import policy_factory
 from compass.policies.steps import build_step, example_inputs
 from compass.runtime import Navigator, Status
-from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 from compass.train.distill import DistillCfg, train_distill
 from compass.train.residual_rl import ResidualPPOCfg, train_residual
 

@@ -7,11 +7,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from compass.sim.camera import CameraCfg
 from compass.sim.embodiments import builtin_embodiments
 from compass.sim.env import POLICY_KEYS, PRIVILEGED_KEYS
 from compass.sim.gym_env import NavGymEnv, NavGymVectorEnv, register_envs
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 
 SMALL = {"camera_height": 16, "camera_width": 24}
 POOL = SimCfg(pool_size=2)

@@ -102,7 +102,7 @@ def test_parallel_evaluation_writes_what_the_serial_one_writes(tmp_path: Path, t
     from compass import jobs, threads
     from compass.eval.cells import Cell, evaluate_cells
     from compass.presets import get_preset
-    from compass.sim.camera import CameraCfg
+    from compass.sim.simcfg import CameraCfg
     from test_stage1 import TINY
 
     il = tiny_base_run

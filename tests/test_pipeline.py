@@ -112,7 +112,7 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
 def test_evaluate_cells_adds_only_missing_scenes(tmp_path: Path, tiny_base_run: Path) -> None:
     from compass.eval.cells import Cell, cell_done, evaluate_cells
     from compass.eval.config import EvalCfg
-    from compass.sim.camera import CameraCfg
+    from compass.sim.simcfg import CameraCfg
 
     cfg = EvalCfg(trials=2, num_envs=2, scenes=("office",), held_out_scenes=())
     camera = CameraCfg(32, 48)

@@ -6,9 +6,8 @@ import numpy as np
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecMonitor
 
-from compass.sim.camera import CameraCfg
 from compass.sim.sb3_env import NavSB3VecEnv
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 
 SIM = SimCfg(pool_size=1, scene="office", camera=CameraCfg(48, 64), episode_length=12)
 

@@ -270,7 +270,7 @@ def test_training_resumes_after_a_kill_identically(tmp_path, demos):
 def test_base_policy_runs_in_closed_loop(tmp_path, demos, open_scene):
     cfg = ILCfg(model=TINY, steps=2, batch_size=2, seq_len=4, eval_every=2, checkpoint_every=2)
     model = load_base_policy(train_il(demos, tmp_path / "run", cfg, show_progress=False))
-    from compass.sim.camera import CameraCfg
+    from compass.sim.simcfg import CameraCfg
 
     res, _ = evaluate_scene(
         lambda env: BasePolicy(model, env.num_envs),

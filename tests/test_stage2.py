@@ -9,8 +9,7 @@ from tensordict import TensorDict
 from compass.policies.loading import load_base_policy, load_specialist
 from compass.policies.runs import latest_checkpoint, read_meta
 from compass.presets import get_preset
-from compass.sim.camera import CameraCfg
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 from compass.train.residual_env import ResidualNavEnv
 from compass.train.residual_rl import ResidualPPOCfg, build_models, make_ppo, train_residual
 from conftest import write_scene

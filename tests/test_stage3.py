@@ -18,8 +18,8 @@ from compass.models.generalist import (
 )
 from compass.policies.closed_loop import policy_factory
 from compass.policies.loading import load_generalist
-from compass.sim.camera import CameraCfg
 from compass.sim.embodiments import get_embodiment
+from compass.sim.simcfg import CameraCfg
 from compass.train.distill import DistillCfg, train_distill
 from compass.train.residual_rl import ResidualPPOCfg, train_residual
 

@@ -19,10 +19,9 @@ import torch
 
 from compass import __version__, threads
 from compass.config import ConfigError, override
-from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv
 from compass.sim.scenes import EVAL_FAMILIES
-from compass.sim.simcfg import ROUTE_KINDS, SimCfg
+from compass.sim.simcfg import ROUTE_KINDS, CameraCfg, SimCfg
 from compass.sim.viz import (
     VIDEO_SUFFIXES,
     Policy,

@@ -193,10 +193,9 @@ def record_sim_bag(
 
     from compass.eval.play import NavigatorPolicy, model_camera
     from compass.policies.closed_loop import TeacherPolicy
-    from compass.sim.camera import CameraCfg
     from compass.sim.env import NavVecEnv
     from compass.sim.locomotion import integrate_pose
-    from compass.sim.simcfg import SimCfg
+    from compass.sim.simcfg import CameraCfg, SimCfg
 
     out = Path(out)
     camera = CameraCfg(*model_camera(model)) if model is not None else CameraCfg()

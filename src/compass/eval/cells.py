@@ -18,7 +18,7 @@ from compass.eval.config import EvalCfg
 from compass.eval.evaluate import evaluate_scene, format_table, write_report
 from compass.jobs import Job, Workers, run_jobs
 from compass.policies.closed_loop import policy_factory
-from compass.sim.camera import CameraCfg
+from compass.sim.simcfg import CameraCfg
 
 
 @dataclass(frozen=True)

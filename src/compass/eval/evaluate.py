@@ -23,9 +23,8 @@ import torch
 from compass.files import atomic_output
 from compass.policies.closed_loop import Policy
 from compass.progress import progress_bar
-from compass.sim.camera import CameraCfg
 from compass.sim.env import POLICY_KEYS, NavVecEnv
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 
 PAPER_TRIALS = 640
 

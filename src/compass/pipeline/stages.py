@@ -22,7 +22,7 @@ from compass.policies.closed_loop import policy_factory
 from compass.policies.runs import latest_checkpoint, read_meta
 from compass.presets import PipelineCfg
 from compass.progress import progress_bar
-from compass.sim.camera import CameraCfg
+from compass.sim.simcfg import CameraCfg
 from compass.train.config import DistillCfg
 from compass.train.distill import train_distill
 from compass.train.il import train_il

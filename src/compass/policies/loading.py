@@ -27,8 +27,8 @@ from compass.models.generalist import (
 from compass.models.residual import ResidualActor
 from compass.models.world_model import BaseNavigator
 from compass.policies.runs import CheckpointError, load_checkpoint, load_weights, resolve_checkpoint
-from compass.sim.camera import CameraCfg
 from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.sim.simcfg import CameraCfg
 
 KINDS = ("base", "residual", "generalist")
 """Checkpoint kinds: the IL base, a residual-RL specialist (or RL from scratch), a generalist."""

@@ -8,7 +8,6 @@ Lambert shading under a per-episode randomised light, with a little distance haz
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,39 +15,7 @@ import numpy as np
 from compass.sim import _kernels
 from compass.sim.raycast import RayHits, World
 from compass.sim.semantics import CLASS_COLORS, NUM_CLASSES, SemanticClass
-
-NEAR, FAR = 0.1, 20.0
-"""Depth clipping range, metres."""
-
-
-@dataclass(frozen=True)
-class CameraCfg:
-    """Image size and field of view (the paper's camera: 92.7 deg horizontal FOV)."""
-
-    height: int = 64
-    width: int = 96
-    hfov_deg: float = 92.7
-
-    def __post_init__(self) -> None:
-        if self.height < 4 or self.width < 4 or not 10 <= self.hfov_deg <= 170:
-            raise ValueError("camera: need height, width >= 4 and hfov_deg in [10, 170]")
-
-    @property
-    def focal(self) -> float:
-        """Focal length in pixels."""
-        return 0.5 * self.width / math.tan(math.radians(self.hfov_deg) / 2)
-
-    def intrinsics(self) -> np.ndarray:
-        """3x3 pinhole matrix K (OpenCV convention)."""
-        f = self.focal
-        return np.array([[f, 0, self.width / 2], [0, f, self.height / 2], [0, 0, 1]], np.float32)
-
-    def camera_rays(self) -> np.ndarray:
-        """(H*W, 3) ray directions in the camera frame with unit forward (x) component."""
-        j, i = np.meshgrid(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
-        y = -(j - self.width / 2) / self.focal
-        z = -(i - self.height / 2) / self.focal
-        return np.stack([np.ones_like(y), y, z], axis=-1).reshape(-1, 3).astype(np.float32)
+from compass.sim.simcfg import FAR, NEAR, CameraCfg
 
 
 @dataclass

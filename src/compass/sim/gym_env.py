@@ -42,11 +42,10 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from compass.sim.camera import FAR, NEAR
 from compass.sim.embodiments import Embodiment, builtin_embodiments
 from compass.sim.env import POLICY_KEYS, PRIVILEGED_KEYS, NavVecEnv
 from compass.sim.semantics import NUM_CLASSES
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import FAR, NEAR, SimCfg
 
 Obs = dict[str, np.ndarray]
 IMAGE_KEYS = ("rgb", "depth", "semantics")

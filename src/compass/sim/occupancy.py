@@ -13,9 +13,7 @@ from scipy import ndimage
 
 from compass.sim.embodiments import Embodiment
 from compass.sim.scenes import Scene
-
-DEFAULT_RESOLUTION = 0.05
-"""Grid cell size in metres."""
+from compass.sim.simcfg import DEFAULT_RESOLUTION
 
 
 @dataclass(frozen=True)

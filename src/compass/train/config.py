@@ -10,8 +10,7 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from compass.models.config import WorldModelCfg
-from compass.sim.camera import CameraCfg
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import CameraCfg, SimCfg
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from compass.models.world_model import BaseNavigator
 from compass.policies.loading import load_base_policy, residual_actor
 from compass.policies.runs import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
 from compass.progress import progress_bar
-from compass.sim.camera import CameraCfg
+from compass.sim.simcfg import CameraCfg
 from compass.train.config import ResidualPPOCfg
 from compass.train.distributed import Rank, check_in_sync
 from compass.train.residual_env import ResidualNavEnv

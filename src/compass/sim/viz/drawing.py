@@ -20,12 +20,12 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon
 
-from compass.sim.camera import FAR, NEAR
 from compass.sim.embodiments import Footprint
 from compass.sim.env import NavVecEnv
 from compass.sim.instances import SceneInstance
 from compass.sim.occupancy import traversable
 from compass.sim.semantics import PALETTE, SemanticClass
+from compass.sim.simcfg import FAR, NEAR
 from compass.sim.viz.scripted import Obs
 
 _FREE, _MARGIN, _OCCUPIED = (247, 247, 245), (208, 214, 226), (62, 62, 70)
