@@ -12,6 +12,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+VIDEO_SUFFIXES = (".mp4", ".gif")
+"""Video files ``compass.sim.viz.write_video`` writes (H.264 MP4 or GIF, by suffix)."""
+
 
 @contextmanager
 def atomic_output(path: str | Path) -> Iterator[Path]:

@@ -17,12 +17,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PIL import Image
 
-from compass.files import atomic_output
+from compass.files import VIDEO_SUFFIXES, atomic_output
 from compass.sim.env import NavVecEnv
 from compass.sim.viz.drawing import TopDownMap, canvas_rgb
 from compass.sim.viz.scripted import Obs, Policy
-
-VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
 def _follow_window(
