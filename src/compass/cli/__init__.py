@@ -37,6 +37,3 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return _fail("interrupted (rerun the same command to resume)")
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())
