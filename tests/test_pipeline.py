@@ -112,7 +112,7 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
 def test_evaluate_cell_adds_only_missing_scenes(tmp_path: Path, tiny_base_run: Path) -> None:
     from compass.pipeline import cell_done, evaluate_cell
     from compass.sim.camera import CameraCfg
-    from test_stage1 import TINY
+    from tests.conftest import TINY
 
     il = tiny_base_run
     base = get_preset("quick")

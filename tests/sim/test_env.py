@@ -9,7 +9,7 @@ import torch
 from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv, SimCfg
 from compass.sim.scenes import EVAL_FAMILIES
-from conftest import make_env, write_scene
+from tests.conftest import make_env, write_scene
 
 
 def _rollout(env: NavVecEnv, steps: int, seed: int):

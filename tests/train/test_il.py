@@ -17,7 +17,7 @@ from compass.policies.runs import latest_checkpoint, load_checkpoint, save_check
 from compass.sim.env import POLICY_KEYS
 from compass.teacher.controller import Teacher
 from compass.train.il import ILCfg, SequenceData, sequence_losses, train_il
-from conftest import make_env, write_scene
+from tests.conftest import make_env, write_scene
 
 TINY = WorldModelCfg(
     image_height=32,

@@ -6,7 +6,7 @@ import torch
 from compass.sim.embodiments import get_embodiment
 from compass.sim.occupancy import footprint_collides, occupancy_for, segment_blocked, traversable
 from compass.sim.scenes import load_scene_file
-from conftest import make_env, write_scene
+from tests.conftest import make_env, write_scene
 
 
 def _shelf_corridor(tmp_path):

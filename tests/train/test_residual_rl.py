@@ -13,7 +13,7 @@ from compass.sim.camera import CameraCfg
 from compass.sim.env import SimCfg
 from compass.train.residual_env import ResidualNavEnv
 from compass.train.residual_rl import ResidualPPOCfg, build_models, make_ppo, train_residual
-from conftest import write_scene
+from tests.conftest import write_scene
 
 
 @pytest.fixture

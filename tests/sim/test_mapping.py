@@ -12,7 +12,7 @@ from compass.cli import main
 from compass.sim.mapping import planner_scene
 from compass.sim.scenes import make_scene
 from compass.teacher.controller import Teacher
-from conftest import make_env, write_scene
+from tests.conftest import make_env, write_scene
 
 
 def _corridor(tmp_path: Path, obstacle: bool = True) -> str:

@@ -20,7 +20,7 @@ from compass.eval.play import NavigatorPolicy
 from compass.runtime import Navigator, Status
 from compass.runtime.navigator import straight_route
 from compass.sim import route as sim_route
-from conftest import make_env, write_scene
+from tests.conftest import make_env, write_scene
 
 SEGMENTS, IMAGE = 10, (16, 24)
 ACTION = (0.3, 0.0, 0.1)
@@ -72,7 +72,7 @@ def echo_model(tmp_path_factory):
 
 @pytest.fixture
 def wall_scene(tmp_path):
-    """A wall between start and goal with gaps only at its ends (as in ``tests/test_env.py``)."""
+    """A wall between start and goal with gaps only at its ends (``tests.conftest.WALL``)."""
     return write_scene(tmp_path / "wall.yaml", [{"center": [6.0, 6.0, 1.0], "size": [0.2, 8.0, 2.0]}])
 
 

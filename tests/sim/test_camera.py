@@ -7,7 +7,7 @@ import torch
 
 from compass.sim.camera import CameraCfg, world_rays, world_rays_reference
 from compass.sim.semantics import SemanticClass
-from conftest import make_env, write_scene
+from tests.conftest import make_env, write_scene
 
 
 def _wall_scene(tmp_path, cls="wall", x=6.0):

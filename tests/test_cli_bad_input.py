@@ -23,7 +23,7 @@ from compass.config import to_dict
 from compass.models.world_model import BaseNavigator
 from compass.policies.runs import save_checkpoint
 from compass.train.il import ILCfg
-from test_stage1 import TINY
+from tests.conftest import TINY
 
 Setup = Callable[[Path], list[str]]
 """Writes a row's input files under the folder it gets; returns the command line."""

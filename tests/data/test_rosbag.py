@@ -22,7 +22,7 @@ from compass.models.world_model import BaseNavigator
 from compass.policies.runs import save_checkpoint
 from compass.runtime.messages import Odometry, OdometryBuffer, image_to_rgb
 from compass.train.il import ILCfg
-from test_stage1 import TINY
+from tests.conftest import TINY
 
 
 @pytest.fixture(scope="module")
