@@ -46,7 +46,13 @@ RECORD = RecordCfg(episodes=4, num_envs=4, pool_size=1, camera_height=32, camera
 TINY_IL = ILCfg(model=TINY, steps=2, batch_size=2, seq_len=4, eval_every=2, checkpoint_every=2)
 """Two IL steps: a base policy that runs, not one that navigates."""
 TINY_RL = ResidualPPOCfg(
-    embodiment="h1", scene="office", num_envs=4, pool_size=1, steps_per_env=4, iterations=1, checkpoint_every=1
+    embodiment="h1",
+    scene="office",
+    num_envs=4,
+    pool_size=1,
+    steps_per_env=4,
+    iterations=1,
+    checkpoint_every=1,
 )
 """One PPO iteration of an h1 residual specialist in the office."""
 TINY_SPECIALIST_DATA = SpecialistRecordCfg(episodes=3, num_envs=3, pool_size=1, scene="office")
@@ -70,6 +76,25 @@ def corridor_scene(tmp_path: Path, obstacle: bool = True) -> str:
     if obstacle:
         boxes.append({"center": [6.0, 6.0, 0.3], "size": [0.4, 0.4, 0.6], "class": "low_obstacle"})
     return write_scene(tmp_path / "corridor.yaml", boxes)
+
+
+def tiny_batch(b: int = 3, t: int = 4, cfg: WorldModelCfg = TINY) -> dict[str, torch.Tensor]:
+    """A seeded random IL batch of ``b`` sequences of ``t`` steps at ``cfg``'s image size."""
+    g = torch.Generator().manual_seed(0)
+    return {
+        "rgb": torch.randint(
+            0, 255, (b, t, cfg.image_height, cfg.image_width, 3), dtype=torch.uint8, generator=g
+        ),
+        "semantics": torch.randint(
+            0, 8, (b, t, cfg.image_height, cfg.image_width), dtype=torch.uint8, generator=g
+        ),
+        "speed": torch.randn(b, t, 3, generator=g),
+        "route": torch.randn(b, t, 10, 4, generator=g),
+        "route_mask": torch.arange(10)[None, None].expand(b, t, 10) < 6,
+        "prev_action": torch.randn(b, t, 3, generator=g) * 0.3,
+        "action": torch.tanh(torch.randn(b, t, 3, generator=g)),
+        "path": torch.randn(b, t, 5, 2, generator=g),
+    }
 
 
 def make_env(scene: str, embodiment: str = "carter", n: int = 1, **kw) -> NavVecEnv:

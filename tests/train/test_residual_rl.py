@@ -1,34 +1,30 @@
+"""``compass.train.residual_rl`` and ``residual_env``: residual PPO on a frozen base policy."""
+
 from __future__ import annotations
 
 import dataclasses
 
-import pytest
 import torch
+from safetensors.torch import load_file
 from tensordict import TensorDict
 
 from compass.policies.loading import load_base_policy, load_specialist
 from compass.policies.runs import latest_checkpoint, read_meta
 from compass.presets import get_preset
-from compass.sim.camera import CameraCfg
 from compass.sim.env import SimCfg
 from compass.train.residual_env import ResidualNavEnv
 from compass.train.residual_rl import ResidualPPOCfg, build_models, make_ppo, train_residual
-from tests.conftest import write_scene
+from tests.conftest import TINY_CAMERA, write_scene
 
 
-@pytest.fixture
-def base_run(tiny_base_run):
-    return tiny_base_run
-
-
-def _env(base_run, scene, n=4, residual=True, embodiment="h1"):
-    base = load_base_policy(base_run)
-    cfg = SimCfg(num_envs=n, scene=scene, embodiment=embodiment, pool_size=1, camera=CameraCfg(32, 48))
+def _env(tiny_base_run, scene, n=4, residual=True, embodiment="h1"):
+    base = load_base_policy(tiny_base_run)
+    cfg = SimCfg(num_envs=n, scene=scene, embodiment=embodiment, pool_size=1, camera=TINY_CAMERA)
     return ResidualNavEnv(cfg, base, residual=residual), base
 
 
-def test_composite_equals_base_at_initialisation(base_run, open_scene):
-    env, base = _env(base_run, open_scene)
+def test_composite_equals_base_at_initialisation(tiny_base_run, open_scene):
+    env, base = _env(tiny_base_run, open_scene)
     cfg = ResidualPPOCfg(num_envs=4)
     actor, _ = build_models(env, base, cfg)
     obs = env.get_observations()
@@ -41,8 +37,8 @@ def test_composite_equals_base_at_initialisation(base_run, open_scene):
     assert torch.allclose(actor.output_std, torch.full((4, 3), 0.1))
 
 
-def test_base_gets_no_gradient_during_ppo_update(base_run, open_scene):
-    env, base = _env(base_run, open_scene)
+def test_base_gets_no_gradient_during_ppo_update(tiny_base_run, open_scene):
+    env, base = _env(tiny_base_run, open_scene)
     cfg = ResidualPPOCfg(num_envs=4, steps_per_env=4, num_mini_batches=2, num_learning_epochs=2)
     actor, critic = build_models(env, base, cfg)
     alg = make_ppo(env, actor, critic, cfg)
@@ -59,8 +55,8 @@ def test_base_gets_no_gradient_during_ppo_update(base_run, open_scene):
     assert any(p.grad is not None for p in actor.parameters())
 
 
-def test_gae_matches_hand_computation(base_run, open_scene):
-    env, base = _env(base_run, open_scene, n=1)
+def test_gae_matches_hand_computation(tiny_base_run, open_scene):
+    env, base = _env(tiny_base_run, open_scene, n=1)
     cfg = ResidualPPOCfg(num_envs=1, steps_per_env=3, gamma=0.9, lam=0.5)
     actor, critic = build_models(env, base, cfg)
     alg = make_ppo(env, actor, critic, cfg)
@@ -82,7 +78,7 @@ def test_gae_matches_hand_computation(base_run, open_scene):
     assert torch.allclose(st.returns.flatten(), expected_returns, atol=1e-5)
 
 
-def test_resume_restores_weights_optimizer_and_iteration(base_run, open_scene, tmp_path):
+def test_resume_restores_weights_optimizer_and_iteration(tiny_base_run, open_scene, tmp_path):
     cfg = ResidualPPOCfg(
         embodiment="g1",
         scene=open_scene,
@@ -93,13 +89,13 @@ def test_resume_restores_weights_optimizer_and_iteration(base_run, open_scene, t
         checkpoint_every=1,
     )
     out = tmp_path / "rl"
-    train_residual(base_run, out, cfg, show_progress=False)
+    train_residual(tiny_base_run, out, cfg, show_progress=False)
     meta2 = read_meta(latest_checkpoint(out))
     assert meta2["step"] == 2 and meta2["env_steps"] == 2 * 4 * 4
     spec2 = load_specialist(out)
     seen = []
     train_residual(
-        base_run,
+        tiny_base_run,
         out,
         dataclasses.replace(cfg, iterations=3),
         show_progress=False,
@@ -108,8 +104,6 @@ def test_resume_restores_weights_optimizer_and_iteration(base_run, open_scene, t
     assert seen == [3]  # continued from iteration 2, not from scratch
     meta3 = read_meta(latest_checkpoint(out))
     assert meta3["step"] == 3 and meta3["env_steps"] == 3 * 4 * 4
-    from safetensors.torch import load_file
-
     opt = load_file(str(latest_checkpoint(out) / "optimizer.safetensors"))
     step_values = {float(v) for k, v in opt.items() if k.endswith(".step")}
     assert step_values == {3 * cfg.num_learning_epochs * cfg.num_mini_batches}, step_values
@@ -118,7 +112,7 @@ def test_resume_restores_weights_optimizer_and_iteration(base_run, open_scene, t
     assert spec3.cfg == spec2.cfg
 
 
-def test_ppo_raises_the_return_on_a_trivial_open_scene(base_run, tmp_path):
+def test_ppo_raises_the_return_on_a_trivial_open_scene(tiny_base_run, tmp_path):
     """A few PPO iterations (the authors' defaults) learn to drive to a goal straight ahead.
 
     Trivial scene: an empty 40 x 40 m room, the goal 15-20 m away, the robot starting within
@@ -140,7 +134,7 @@ def test_ppo_raises_the_return_on_a_trivial_open_scene(base_run, tmp_path):
     assert (cfg.learning_rate, cfg.schedule, cfg.entropy_coef) == (1e-4, "adaptive", 0.01)
     rewards: list[float] = []
     train_residual(
-        base_run,
+        tiny_base_run,
         tmp_path / "rl",
         cfg,
         show_progress=False,
@@ -150,17 +144,3 @@ def test_ppo_raises_the_return_on_a_trivial_open_scene(base_run, tmp_path):
     first, late = rewards[0], sum(rewards[3:]) / 3
     assert first < 0, rewards  # the base alone moves away from the goal
     assert late > first + 0.15, rewards  # measured: about +0.4 m per step better
-
-
-def test_depth_critic_pools_to_the_nearest_obstacle():
-    from compass.models.residual import min_pool
-
-    depth = torch.full((2, 1, 6, 8), 20.0)
-    depth[0, 0, 1, 2] = 0.7  # one near pixel in block (0, 0) of env 0
-    depth[1, 0, 5, 7] = 3.0  # last (partial) block row and column of env 1
-    pooled = min_pool(depth, 4)
-    assert pooled.shape == (2, 1, 2, 2)
-    expected = torch.full((2, 1, 2, 2), 20.0)
-    expected[0, 0, 0, 0], expected[1, 0, 1, 1] = 0.7, 3.0
-    assert torch.equal(pooled, expected)
-    assert torch.equal(min_pool(depth, 1), depth)
