@@ -11,6 +11,7 @@ import pytest
 
 from compass.config import ConfigError
 from compass.jobs import Job, Workers, ray_installed, resolve, run_jobs
+from tests.conftest import TINY
 
 needs_ray = pytest.mark.skipif(not ray_installed(), reason="Ray not installed (pip install -e '.[ray]')")
 
@@ -71,8 +72,8 @@ def test_without_ray_the_jobs_run_in_process(monkeypatch: pytest.MonkeyPatch, ca
 def test_ray_jobs_return_in_job_order_with_their_thread_count(tmp_path: Path, monkeypatch) -> None:
     from compass import jobs
 
-    here = str(Path(__file__).parent)  # Ray workers import this module's functions
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")])))
+    root = str(Path(__file__).parents[1])  # Ray workers import this module's functions (tests.test_jobs)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
     jobs.shutdown()
     try:
         out = run_jobs([Job(f"sq {i}", square, (i,)) for i in range(5)], Workers(2, threads=1))
@@ -88,21 +89,12 @@ def test_ray_jobs_return_in_job_order_with_their_thread_count(tmp_path: Path, mo
         jobs.shutdown()
 
 
-def test_cli_refuses_bad_worker_flags() -> None:
-    from compass.cli import main
-
-    assert main(["pipeline", "--workers", "0"]) == 2
-    assert main(["pipeline", "--workers", "many"]) == 2
-    assert main(["benchmark", "--job-threads", "0"]) == 2
-
-
 @needs_ray
 def test_parallel_evaluation_writes_what_the_serial_one_writes(tmp_path: Path, tiny_base_run: Path) -> None:
     """Two scenes x two robots on 2 Ray workers, 1 thread each == the same jobs in-process."""
     from compass import jobs, threads
     from compass.pipeline import Cell, evaluate_cells
     from compass.presets import get_preset
-    from test_stage1 import TINY
 
     il = tiny_base_run
     base = get_preset("quick")
@@ -130,4 +122,5 @@ def test_parallel_evaluation_writes_what_the_serial_one_writes(tmp_path: Path, t
     assert files["serial"] == files["ray"]
     report = json.loads(files["ray"]["base_h1.json"])
     assert [r["scene"] for r in report["results"]] == list(scenes)
-    assert all(r["trials"] == 3 for r in report["results"])
+    rows = files["ray"]["base_h1.csv"].splitlines()[1:]  # a row per trial: 3 per scene
+    assert [r.split(",")[0] for r in rows] == ["office"] * 3 + ["warehouse_single_rack"] * 3

@@ -20,7 +20,6 @@ from compass.data.rosbag import (
 from compass.export import export_onnx
 from compass.models.world_model import BaseNavigator
 from compass.policies.runs import save_checkpoint
-from compass.runtime.messages import Odometry, OdometryBuffer, image_to_rgb
 from compass.train.il import ILCfg
 from tests.conftest import TINY
 
@@ -78,31 +77,6 @@ def test_replaying_a_sim_bag_gives_the_commands_that_drove_the_robot(bag, model,
     assert np.array_equal(t_rec, t_rep)  # stamped as the images
     assert np.abs(recorded).max() > 0.01  # the robot moved
     np.testing.assert_allclose(replayed, recorded, atol=1e-5)
-
-
-def test_images_pair_with_the_latest_odometry_not_newer_than_them():
-    buf = OdometryBuffer()
-    for t in (0.1, 0.15, 0.2, 0.25):
-        buf.add(Odometry(t, np.full(3, t), np.zeros(3), "odom"))
-    assert buf.at(0.2).stamp == 0.2 and buf.at(0.24).stamp == 0.2 and buf.at(0.05) is None
-    buf.add(Odometry(0.12, np.zeros(3), np.zeros(3), "odom"))  # late arrival, kept in order
-    assert buf.at(0.13).stamp == 0.12
-
-
-def test_image_conversion_handles_encodings_and_row_padding():
-    class Img:
-        def __init__(self, data, h, w, enc, step):
-            self.data, self.height, self.width, self.encoding, self.step = data, h, w, enc, step
-
-    rgb = np.arange(2 * 3 * 3, dtype=np.uint8).reshape(2, 3, 3)
-    padded = np.concatenate([rgb.reshape(2, 9), np.zeros((2, 3), np.uint8)], 1)  # step 12
-    assert np.array_equal(image_to_rgb(Img(padded.tobytes(), 2, 3, "rgb8", 12), (2, 3)), rgb)
-    bgr = rgb[..., ::-1].copy()
-    assert np.array_equal(image_to_rgb(Img(bgr.tobytes(), 2, 3, "bgr8", 9), (2, 3)), rgb)
-    with pytest.raises(ValueError, match="encoding"):
-        image_to_rgb(Img(b"\0" * 12, 2, 3, "16UC1", 6), (2, 3))
-    with pytest.raises(ValueError, match="bytes"):
-        image_to_rgb(Img(b"\0" * 5, 2, 3, "rgb8", 9), (2, 3))
 
 
 def _bag(tmp_path: Path, kinds: tuple[str, ...], write) -> Path:

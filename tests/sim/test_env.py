@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from compass.config import ConfigError
 from compass.sim.camera import CameraCfg
 from compass.sim.env import NavVecEnv, SimCfg
 from compass.sim.scenes import EVAL_FAMILIES
@@ -270,3 +271,10 @@ def test_falls_off_keeps_a_legged_robot_up_under_wild_commands(open_scene):
 
     assert falls(True) >= 8  # every env falls at least once in 2 s
     assert falls(False) == 0
+
+
+def test_an_unknown_embodiment_or_reward_term_is_refused():
+    with pytest.raises(ConfigError, match="unknown embodiment 'r2d2'"):
+        NavVecEnv(SimCfg(num_envs=1, embodiment="r2d2"))
+    with pytest.raises(ValueError, match="unknown reward term 'speed_bonus'"):
+        SimCfg(reward_weights={"speed_bonus": 1.0})

@@ -1,0 +1,76 @@
+"""``compass.sim.scenes``: procedural scene families and scene files, and their errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from compass.config import ConfigError
+from compass.sim.scenes import SCENE_FAMILIES, load_scene_file, make_scene
+
+
+def test_an_unknown_scene_name_is_refused():
+    with pytest.raises(ConfigError, match="unknown scene 'moon_base'"):
+        make_scene("moon_base", np.random.default_rng(0))
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"bounds": [0, 0, 5]}, r"bounds: expected a list of 4 numbers"),
+        ({"bounds": [0, 0, 5, 5], "boxes": "none"}, "boxes: expected a list"),
+        ({"bounds": [5, 0, 0, 5], "boxes": []}, "need xmin < xmax"),
+        (
+            {"bounds": [0, 0, 5, 5], "boxes": [{"center": [1, 1], "size": [1, 1, 1]}]},
+            r"boxes\[0\]\.center",
+        ),
+        (
+            {"bounds": [0, 0, 5, 5], "boxes": [{"center": [1, 1, 1], "size": [1, 0, 1]}]},
+            "extents must be > 0",
+        ),
+        (
+            {
+                "bounds": [0, 0, 5, 5],
+                "boxes": [{"center": [1, 1, 1], "size": [1, 1, 1], "class": "lava"}],
+            },
+            "unknown class 'lava'",
+        ),
+        ({"bounds": [0, 0, 5, 5], "boxes": [], "walls": 1}, "unknown field 'walls'"),
+    ],
+)
+def test_malformed_scene_file_names_the_field(tmp_path, data, message):
+    path = tmp_path / "scene.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=message):
+        load_scene_file(path)
+
+
+def test_scene_json_syntax_error(tmp_path):
+    path = tmp_path / "scene.json"
+    path.write_text('{"bounds": [0, 0, 5, 5], "boxes": [}')
+    with pytest.raises(ConfigError, match="malformed JSON"):
+        load_scene_file(path)
+
+
+@pytest.mark.parametrize("family", sorted(SCENE_FAMILIES))
+def test_families_are_seeded_and_sized(family):
+    a = make_scene(family, np.random.default_rng(4))
+    b = make_scene(family, np.random.default_rng(4))
+    assert np.array_equal(a.centers, b.centers) and np.array_equal(a.classes, b.classes)
+    xmin, ymin, xmax, ymax = a.bounds
+    expected = {
+        "warehouse_single_rack": (24, 38),
+        "warehouse_multi_rack": (24, 38),
+        "office": (10, 10),
+        "combined": (30, 38),
+    }
+    if family in expected:
+        assert (xmax - xmin, ymax - ymin) == expected[family]
+
+
+def test_racks_have_floating_shelves_with_open_space_below():
+    s = make_scene("warehouse_multi_rack", np.random.default_rng(0))
+    zr = s.z_ranges
+    shelves = (s.classes == 3) & (zr[:, 0] >= 1.4) & (zr[:, 0] <= 1.5)
+    assert shelves.sum() > 10
