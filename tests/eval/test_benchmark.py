@@ -1,0 +1,104 @@
+"""``compass.eval.benchmark``: the report written from small hand-made evaluation results."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from compass.eval.benchmark import collect, route_split_markdown, table_markdown, write_benchmark
+
+SCENES = ["office", "warehouse"]
+
+
+def _cell(scene: str, trials: int, sr: float, wtt: float | None, **split: float | None) -> dict[str, Any]:
+    return {"scene": scene, "trials": trials, "sr": sr, "wtt": wtt, **split}
+
+
+def _report(folder: Path, model: str, embodiment: str, cells: list[dict[str, Any]]) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    report = {"policy": model, "embodiment": embodiment, "results": cells}
+    (folder / f"{model}_{embodiment}.json").write_text(json.dumps(report))
+
+
+@pytest.fixture
+def results(tmp_path: Path) -> Path:
+    """h1: base on both scenes with the straight-line split; specialist on office only.
+    carter: a one-hot generalist that never succeeds (no WTT)."""
+    folder = tmp_path / "results"
+    # office: 4 trials, 2 with a blocked line (1 of them won), both clear ones won -> SR 3/4
+    # warehouse: 6 trials, 2 blocked (none won), 4 clear (1 won) -> SR 1/6
+    _report(folder, "base", "h1", [
+        _cell("office", 4, 0.75, 123.4, route_blocked_rate=0.5, sr_route_clear=1.0, sr_route_blocked=0.5),
+        _cell("warehouse", 6, 1 / 6, 2000.0, route_blocked_rate=1 / 3, sr_route_clear=0.25,
+              sr_route_blocked=0.0),
+    ])  # fmt: skip
+    _report(folder, "specialist", "h1", [_cell("office", 4, 1.0, 80.6)])
+    _report(
+        folder,
+        "generalist-onehot",
+        "carter",
+        [_cell("office", 4, 0.0, None), _cell("warehouse", 4, 0.0, None)],
+    )
+    (folder / "timings_x.json").write_text(json.dumps({"rl": 3.0}))  # no "results": not a report
+    return folder
+
+
+def test_collect_flattens_every_report_into_cells_named_by_model(results):
+    cells = collect(results)
+    assert [(c["model"], c["embodiment"], c["scene"]) for c in cells] == [
+        ("base", "h1", "office"),
+        ("base", "h1", "warehouse"),
+        ("generalist-onehot", "carter", "office"),
+        ("generalist-onehot", "carter", "warehouse"),
+        ("specialist", "h1", "office"),
+    ]  # files in name order, scenes in report order
+    assert cells[0]["sr"] == 0.75 and cells[0]["route_blocked_rate"] == 0.5
+
+
+def test_the_table_has_a_row_per_robot_and_model_in_the_papers_order(results):
+    table = table_markdown(collect(results), SCENES, ["h1", "carter"]).splitlines()
+    assert table[0] == "| robot | model | office SR | office WTT | warehouse SR | warehouse WTT |"
+    assert table[2:] == [
+        "| h1 | X-Mobility-style base | 75.0 | 123 | 16.7 | 2000 |",
+        "| h1 | residual RL specialist | 100.0 | 81 | – | – |",  # no warehouse cell
+        "| carter | generalist (one-hot e) | 0.0 | – | 0.0 | – |",  # no success, no WTT
+    ]
+
+
+def test_the_route_split_pools_trials_over_scenes(results):
+    # h1 base: 10 trials, 2 + 2 = 4 with a blocked line (40 %); clear: 2 * 1.0 + 4 * 0.25 = 3 won
+    # of 6 (50.0 %); blocked: 2 * 0.5 + 2 * 0.0 = 1 won of 4 (25.0 %). Cells without the split
+    # (the specialist, the generalist) get no row.
+    split = route_split_markdown(collect(results), SCENES, ["h1", "carter"], "route").splitlines()
+    assert split[2:] == ["| h1 | X-Mobility-style base | 40 % | 50.0 | 25.0 |"]
+    assert route_split_markdown(collect(results), SCENES, ["h1"], "map") == ""  # no map split here
+
+
+def test_write_benchmark_writes_the_table_results_json_and_plots(results, tmp_path):
+    out = tmp_path / "report"
+    table = write_benchmark(results, out, SCENES, ["h1", "carter"])
+    assert table == out / "table.md"
+    assert json.loads((out / "results.json").read_text()) == collect(results)
+    text = table.read_text()
+    assert "| h1 | X-Mobility-style base | 75.0 | 123 | 16.7 | 2000 |" in text
+    assert "| h1 | X-Mobility-style base | 40 % | 50.0 | 25.0 |" in text
+    assert "straight line to the goal as the route" not in text  # no results/straight
+    assert (out / "sr.png").stat().st_size > 0 and (out / "wtt.png").stat().st_size > 0
+    assert not (out / "straight").exists()
+
+
+def test_the_straight_route_task_gets_its_own_section_cells_and_plots(results, tmp_path):
+    _report(results / "straight", "base", "h1", [_cell("office", 8, 0.125, 640.0)])
+    out = tmp_path / "report"
+    write_benchmark(results, out, SCENES, ["h1", "carter"], straight_scenes=["office"])
+    cells = json.loads((out / "results.json").read_text())
+    straight = [c for c in cells if c.get("task") == "straight"]
+    assert len(cells) == 6 and straight == [{**_cell("office", 8, 0.125, 640.0), "model": "base",
+                                             "embodiment": "h1", "task": "straight"}]  # fmt: skip
+    default, paper = (out / "table.md").read_text().split("## The paper's task")
+    assert "| h1 | X-Mobility-style base | 12.5 | 640 |" in paper
+    assert "12.5" not in default and "| office SR | office WTT |" in paper.splitlines()[2]
+    assert (out / "straight" / "sr.png").is_file() and (out / "straight" / "wtt.png").is_file()
