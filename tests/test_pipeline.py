@@ -1,20 +1,84 @@
+"""``compass pipeline`` on the ``quick`` preset: stage outputs, resume, rerun, --force, benchmark, ablations.
+
+One quick pipeline run is shared by the module: it is killed in its ``rl`` stage, then
+resumed on 2 Ray workers (in-process without Ray). The tests read its files; the ones that
+run the pipeline again do it on their own copy of the run folder.
+"""
+
 from __future__ import annotations
 
+import contextlib
+import csv
+import hashlib
+import io
 import json
-from dataclasses import replace
+import shutil
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pytest
 
+import compass.pipeline as pipeline
 from compass.cli import main
+from compass.eval.benchmark import MODEL_LABELS
+from compass.pipeline import cell_done, evaluate_cell
+from compass.policies.runs import latest_checkpoint, read_meta
 from compass.presets import get_preset
+from compass.sim.camera import CameraCfg
+from tests.conftest import TINY
+
+CFG = get_preset("quick")
+SCENES = [*CFG.eval.scenes, *CFG.eval.held_out_scenes]
+WORKERS = ["--workers", "2"]
+MODELS = {  # model -> the robots it is evaluated on
+    "base": CFG.eval.embodiments,
+    "specialist": CFG.rl_embodiments,
+    "generalist-physical": CFG.eval.embodiments,
+    "generalist-onehot": CFG.eval.embodiments,
+}
 
 
-def test_quick_pipeline_killed_resumes_then_skips_then_forces(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    import compass.pipeline as pipeline
+def _main(argv: list[str]) -> tuple[int, str, str]:
+    """``compass`` with ``argv``: exit status, stdout, stderr."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, out.getvalue(), err.getvalue()
 
+
+def _pipeline(top: Path, *extra: str) -> tuple[int, str, str]:
+    return _main(["pipeline", "--preset", "quick", "--root", str(top), *extra])
+
+
+def _hashes(root: Path) -> dict[str, str]:
+    """sha256 of every file under ``root``, by relative path."""
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def _trials(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@dataclass(frozen=True)
+class QuickRun:
+    root: Path
+    """The run folder, ``<top>/quick``."""
+    killed: tuple[int, str, str]
+    """Exit status, stdout and stderr of the run killed in its rl stage."""
+    after_kill: dict[str, str]
+    """``_hashes(root)`` after the kill."""
+    resumed: tuple[int, str, str]
+    """Exit status, stdout and stderr of the resumed run."""
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> QuickRun:
+    top = tmp_path_factory.mktemp("pipeline")
     real = pipeline.train_residual
 
     def killed(base, out, cfg, **kw):
@@ -22,77 +86,165 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
         real(base, out, replace(cfg, iterations=1), **kw)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pipeline, "train_residual", killed)
-    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 2
-    assert "interrupted" in capsys.readouterr().err
-    monkeypatch.setattr(pipeline, "train_residual", real)
-    # the killed in-process run resumes as jobs on 2 Ray workers (in-process without Ray)
-    workers = ["--workers", "2"]
-    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), *workers]) == 0
-    out = capsys.readouterr().out
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(pipeline, "train_residual", killed)
+        first = _pipeline(top)
+    root = top / "quick"
+    after_kill = _hashes(root)
+    return QuickRun(root, first, after_kill, _pipeline(top, *WORKERS))
+
+
+@pytest.fixture
+def run_copy(quick_run: QuickRun, tmp_path: Path) -> Path:
+    """A copy of the quick run's top folder (its run is ``<copy>/quick``), for tests that run it again."""
+    shutil.copytree(quick_run.root, tmp_path / "quick")
+    return tmp_path
+
+
+def test_a_killed_stage_exits_2_and_keeps_the_stages_before_it(quick_run):
+    code, _, err = quick_run.killed
+    assert code == 2 and "interrupted" in err
+    files = quick_run.after_kill
+    assert any(f.startswith("demos/") for f in files) and "il/latest" in files
+    assert {f"results/base_{emb}.json" for emb in CFG.eval.embodiments} <= set(files)
+    steps = {f.split("/")[3] for f in files if f.startswith("rl/h1/checkpoints/")}
+    assert steps == {"step_0000001"}  # the one iteration before the kill
+    assert not any(f.startswith(("results/specialist", "data/", "generalist_")) for f in files)
+
+
+def test_the_resumed_run_keeps_finished_stages_and_continues_the_killed_one(quick_run):
+    code, out, _ = quick_run.resumed
+    assert code == 0
     for stage in ("demos", "il", "eval_base"):
         assert f"{stage}: done, skipping" in out
     assert "rl: running" in out
-    root = tmp_path / "quick"
-    cfg = get_preset("quick")
-    for emb in cfg.eval.embodiments:
-        report = json.loads((root / "results" / f"base_{emb}.json").read_text())
-        assert f"| {emb} | base |" in out
-        assert report["embodiment"] == emb and report["policy"] == "base"
-        assert [r["scene"] for r in report["results"]] == [*cfg.eval.scenes, "hospital"]
+    # what the killed run wrote is kept byte for byte: the demos, the base, its evaluation and
+    # the specialist's first checkpoint
+    now = _hashes(quick_run.root)
+    kept = [
+        f
+        for f in quick_run.after_kill
+        if f.startswith(("demos/", "il/", "results/base_", "results/straight/base_", "rl/h1/checkpoints/"))
+    ]
+    assert kept and {f: now.get(f) for f in kept} == {f: quick_run.after_kill[f] for f in kept}
+    # rl continued from its step-1 checkpoint to the preset's iterations
+    rl = quick_run.root / "rl" / "h1"
+    assert sorted(p.name for p in (rl / "checkpoints").iterdir()) == [f"step_000000{k}" for k in (1, 2, 3)]
+    meta = read_meta(latest_checkpoint(rl))
+    assert meta["step"] == 3 and meta["env_steps"] == 3 * CFG.rl.steps_per_env * CFG.rl.num_envs
+
+
+@pytest.mark.parametrize("model", list(MODELS))
+def test_each_result_file_has_every_scene_and_agrees_with_its_trials(quick_run, model):
+    for emb in MODELS[model]:
+        path = quick_run.root / "results" / f"{model}_{emb}.json"
+        report = json.loads(path.read_text())
+        assert report["policy"] == model and report["embodiment"] == emb
+        assert [r["scene"] for r in report["results"]] == SCENES
+        trials = _trials(path.with_suffix(".csv"))
         for r in report["results"]:
-            assert r["trials"] == cfg.eval.trials
-            assert {"sr", "wtt", "collision_rate", "fall_rate", "timeout_rate"} <= set(r)
-    assert (root / "il" / "world_model.png").is_file()
-    table = (root / "benchmark" / "table.md").read_text()
-    assert "| h1 | residual RL specialist |" in table and "| carter | generalist (one-hot e) |" in table
-    assert (root / "benchmark" / "sr.png").is_file() and (root / "benchmark" / "wtt.png").is_file()
-    cells = json.loads((root / "benchmark" / "results.json").read_text())
-    models = {c["model"] for c in cells}
-    assert {"base", "specialist", "generalist-physical", "generalist-onehot"} <= models
-    assert all({"model", "embodiment", "scene", "sr", "wtt"} <= set(c) for c in cells)
-    assert (root / "results" / "base_h1.csv").read_text().startswith("scene,embodiment,trial,success")
-    assert "hospital (held out)" in out and "hospital SR" in table
+            rows = [t for t in trials if t["scene"] == r["scene"]]
+            assert len(rows) == CFG.eval.trials and len(rows) == r["trials"]  # one CSV row per trial
+            for rate, column in (("sr", "success"), ("collision_rate", "collision"), ("fall_rate", "fall"),
+                                 ("timeout_rate", "timeout")):  # fmt: skip
+                assert r[rate] == pytest.approx(sum(t[column] == "True" for t in rows) / len(rows)), rate
+            assert r["sr"] + r["collision_rate"] + r["fall_rate"] + r["timeout_rate"] == pytest.approx(1.0)
+            assert (r["wtt"] is None) == (r["sr"] == 0.0)
+
+
+def test_results_json_holds_every_evaluated_cell_of_both_tasks(quick_run):
+    cells = json.loads((quick_run.root / "benchmark" / "results.json").read_text())
+    for task, folder, scenes in (
+        (None, quick_run.root / "results", SCENES),
+        ("straight", quick_run.root / "results" / "straight", list(CFG.eval.scenes)),
+    ):
+        mine = [c for c in cells if c.get("task") == task]
+        assert {(c["model"], c["embodiment"]) for c in mine} == {
+            (m, e) for m, robots in MODELS.items() for e in robots
+        }
+        for model, robots in MODELS.items():
+            for emb in robots:
+                report = json.loads((folder / f"{model}_{emb}.json").read_text())
+                expected = [{"model": model, "embodiment": emb, **r} for r in report["results"]]
+                if task:
+                    expected = [{**c, "task": task} for c in expected]
+                got = [c for c in mine if (c["model"], c["embodiment"]) == (model, emb)]
+                assert got == expected and [c["scene"] for c in got] == scenes
+
+
+def test_the_benchmark_table_and_summary_show_the_results_numbers(quick_run):
+    bench = quick_run.root / "benchmark"
+    table = (bench / "table.md").read_text()
+    summary = (quick_run.root / "summary.md").read_text()
+    assert "hospital SR" in table and "hospital (held out)" in summary
+    for model, robots in MODELS.items():
+        for emb in robots:
+            results = json.loads((quick_run.root / "results" / f"{model}_{emb}.json").read_text())["results"]
+            office = results[0]
+            assert f"| {emb} | {MODEL_LABELS[model]} | {100 * office['sr']:.1f} |" in table
+            mean_sr = sum(r["sr"] for r in results if r["scene"] in CFG.eval.scenes) / len(CFG.eval.scenes)
+            row = next(line for line in summary.splitlines() if line.startswith(f"| {emb} | {model} |"))
+            assert row.endswith(f" | {100 * mean_sr:.1f} |"), row  # the mean over the four families
     assert "| h1 | residual RL specialist | " in table.split("line to the goal is clear")[1]
-    for model, emb in cfg.videos:
+    assert (bench / "sr.png").stat().st_size > 0 and (bench / "wtt.png").stat().st_size > 0
+
+
+def test_videos_figures_and_stage_timings_are_written(quick_run):
+    root = quick_run.root
+    for model, emb in CFG.videos:
         assert (root / "benchmark" / "videos" / f"{model}_{emb}.mp4").stat().st_size > 0
+    assert (root / "il" / "world_model.png").is_file()
     timings = json.loads((root / "timings.json").read_text())
     assert {"demos", "il", "eval_base", "rl", "distill", "videos"} <= set(timings)
-    assert all(v > 0 for v in timings.values()) and "pipeline: ran rl, " in out
-    # a rerun skips every finished stage
-    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert out.count("done, skipping") == 10
-    for kind in ("physical", "onehot"):
-        for emb in cfg.eval.embodiments:
-            g = json.loads((root / "results" / f"generalist-{kind}_{emb}.json").read_text())
-            assert g["policy"] == f"generalist-{kind}"
-            assert f"| {emb} | generalist-{kind} |" in out
-    spec = json.loads((root / "results" / "specialist_h1.json").read_text())
-    assert spec["policy"] == "specialist" and len(spec["results"]) == len(cfg.eval.scenes) + 1
-    assert "| h1 | specialist |" in out
-    # --force redoes that stage only (and what follows it)
-    before = (root / "il" / "latest").read_text()
-    assert (
-        main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--force", "eval_base", *workers])
-        == 0
-    )
-    out = capsys.readouterr().out
-    assert "eval_base: running" in out and "il: done, skipping" in out
-    assert "rl: done, skipping" in out and "eval_specialists: done, skipping" in out
-    assert (root / "il" / "latest").read_text() == before
+    assert all(v > 0 for v in timings.values())
 
-    # compass benchmark reuses the evaluated cells and writes the report elsewhere
-    report_dir = tmp_path / "report"
-    assert main(["benchmark", "--preset", "quick", "--runs", str(root), "--out", str(report_dir)]) == 0
-    out = capsys.readouterr().out
-    assert "benchmark: eval" not in out  # every cell was there already
-    assert (report_dir / "table.md").read_text() == (root / "benchmark" / "table.md").read_text()
-    assert (report_dir / "base_h1.csv").is_file() and list((report_dir / "videos").glob("*.mp4"))
-    # the ablations stage (opt-in) trains and evaluates the Table 2-3 variants
-    assert main(["pipeline", "--preset", "quick", "--root", str(tmp_path), "--ablations", *workers]) == 0
-    out = capsys.readouterr().out
-    assert "ablations: running" in out and out.count("done, skipping") == 9
+
+def test_a_rerun_skips_every_stage_and_changes_no_file(run_copy):
+    root = run_copy / "quick"
+    before = _hashes(root)
+    code, out, _ = _pipeline(run_copy)
+    assert code == 0 and out.count("done, skipping") == 10 and "running" not in out
+    after = _hashes(root)
+    plots = {f for f in before if f.endswith(".png") and f.startswith("benchmark/")}  # redrawn
+    assert {f: h for f, h in after.items() if f not in plots} == {
+        f: h for f, h in before.items() if f not in plots
+    }
+
+
+def test_force_redoes_that_stage_only(run_copy):
+    root = run_copy / "quick"
+    before = _hashes(root)
+    mtimes = {p: p.stat().st_mtime_ns for p in (root / "results").glob("base_*.json")}
+    code, out, _ = _pipeline(run_copy, "--force", "eval_base", *WORKERS)
+    assert code == 0 and "eval_base: running" in out and "il: done, skipping" in out
+    assert "rl: done, skipping" in out and "eval_specialists: done, skipping" in out
+    assert mtimes and all(p.stat().st_mtime_ns != t for p, t in mtimes.items())  # evaluated again ...
+    after = _hashes(root)
+    for f in ("il/latest", "results/specialist_h1.json", *(str(p.relative_to(root)) for p in mtimes)):
+        assert after[f] == before[f], f  # ... to the same numbers (seeded); the rest untouched
+
+
+def test_compass_benchmark_reuses_the_evaluated_cells_and_writes_the_report_elsewhere(run_copy):
+    root, report = run_copy / "quick", run_copy / "report"
+    code, out, _ = _main(["benchmark", "--preset", "quick", "--runs", str(root), "--out", str(report)])
+    assert code == 0 and "benchmark: eval" not in out  # every cell was there already
+    for name in ("table.md", "results.json"):
+        assert (report / name).read_text() == (root / "benchmark" / name).read_text()
+    assert (report / "base_h1.csv").read_bytes() == (root / "results" / "base_h1.csv").read_bytes()
+    assert sorted(p.name for p in (report / "videos").glob("*.mp4")) == [
+        f"{m}_{e}.mp4" for m, e in CFG.videos
+    ]
+
+
+def test_the_ablations_stage_trains_and_evaluates_each_variant(run_copy):
+    root = run_copy / "quick"
+    code, out, _ = _pipeline(run_copy, "--ablations", *WORKERS)
+    assert code == 0 and "ablations: running" in out and out.count("done, skipping") == 9
+    results = root / "ablations" / "results"
+    for name in [f"rl-{v}_h1" for v in CFG.rl_ablations] + [f"gen-{v}_h1" for v in CFG.distill_ablations]:
+        cells = json.loads((results / f"{name}.json").read_text())["results"]
+        assert [c["scene"] for c in cells] == list(CFG.eval.scenes), name  # every cell measured
+        assert all(0.0 <= c["sr"] <= 1.0 for c in cells)
     table = (root / "ablations" / "table.md").read_text()
     for label in (
         "curriculum",
@@ -102,24 +254,16 @@ def test_quick_pipeline_killed_resumes_then_skips_then_forces(
         "successful episodes only",
     ):
         assert label in table
-    assert "–" not in table.split("### Distillation")[0].split("\n", 4)[-1]  # every RL cell measured
-    rl_cfg = json.loads(
-        (root / "ablations" / "rl_warehouse_only" / "checkpoints" / "step_0000003" / "meta.json").read_text()
-    )
-    assert rl_cfg["config"]["scene"] == "warehouse_mix"
+    meta = read_meta(latest_checkpoint(root / "ablations" / "rl_warehouse_only"))
+    assert meta["config"]["scene"] == "warehouse_mix" and meta["step"] == CFG.rl.iterations
 
 
 def test_evaluate_cell_adds_only_missing_scenes(tmp_path: Path, tiny_base_run: Path) -> None:
-    from compass.pipeline import cell_done, evaluate_cell
-    from compass.sim.camera import CameraCfg
-    from tests.conftest import TINY
-
     il = tiny_base_run
-    base = get_preset("quick")
     cfg = replace(
-        base,
-        il=replace(base.il, model=TINY),
-        eval=replace(base.eval, trials=2, num_envs=2, scenes=("office",), held_out_scenes=()),
+        CFG,
+        il=replace(CFG.il, model=TINY),
+        eval=replace(CFG.eval, trials=2, num_envs=2, scenes=("office",), held_out_scenes=()),
     )
     assert CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width) == CameraCfg(32, 48)
     out = tmp_path / "results" / "base_h1.json"
