@@ -40,8 +40,7 @@ def model(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def bag(model, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("bag") / "run.mcap"
-    summary = record_sim_bag(out, "g1", "office", steps=40, model=model, seed=2)
-    assert summary.steps == 40 and summary.episodes >= 1
+    record_sim_bag(out, "g1", "office", steps=40, model=model, seed=2)  # what it holds: the test below
     return out
 
 

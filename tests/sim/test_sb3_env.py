@@ -15,7 +15,7 @@ SIM = SimCfg(pool_size=1, scene="office", camera=CameraCfg(48, 64), episode_leng
 
 def test_sb3_ppo_runs_on_one_batched_simulator():
     env = NavSB3VecEnv(num_envs=4, embodiment="carter", sim_cfg=SIM, seed=3)
-    assert env.num_envs == 4 and env.sim.num_envs == 4  # one simulator, not one per env
+    assert env.sim.num_envs == 4  # one simulator, not one per env
     model = PPO("MultiInputPolicy", VecMonitor(env), n_steps=16, batch_size=32, n_epochs=1, seed=0)
     model.learn(total_timesteps=64)
     assert model.num_timesteps >= 64

@@ -59,7 +59,8 @@ def test_distillation_fits_the_specialist_actions(tiny_specialist_data, tmp_path
     )
     g = load_generalist(out)
     p_hat = torch.from_numpy(arrays["p_hat"])
-    mean, _ = g.model(p_hat, physical_embedding(get_embodiment("h1")))
+    with torch.no_grad():
+        mean, _ = g.model(p_hat, physical_embedding(get_embodiment("h1")))
     target = torch.from_numpy(arrays["action"])
     baseline = ((target - target.mean(0)) ** 2).sum(-1).mean()
     assert float(((mean - target) ** 2).sum(-1).mean()) < 0.5 * float(baseline)
