@@ -9,8 +9,9 @@ import torch
 from safetensors.torch import load_file
 
 from compass.policies.runs import latest_checkpoint, read_meta
+from compass.train.config import ResidualPPOCfg
 from compass.train.distributed import RANK_SEED_STRIDE, Rank, launch
-from compass.train.residual_rl import ResidualPPOCfg, train_residual
+from compass.train.residual_rl import train_residual
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ import torch
 from compass.sim.camera import world_rays, world_rays_reference
 from compass.sim.semantics import SemanticClass
 from compass.sim.simcfg import CameraCfg
-from conftest import make_env, write_scene
+from tests.conftest import make_env, write_scene
 
 
 def _wall_scene(tmp_path, cls="wall", x=6.0):

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 import torch
 
+from compass.config import ConfigError
 from compass.sim.env import NavVecEnv
 from compass.sim.scenes import EVAL_FAMILIES
 from compass.sim.simcfg import CameraCfg, SimCfg
-from conftest import make_env, write_scene
+from tests.conftest import make_env, write_scene
 
 
 def _rollout(env: NavVecEnv, steps: int, seed: int):
@@ -201,7 +202,7 @@ def test_proximity_term_measures_clearance_to_the_nearest_wall(tmp_path):
 
 
 def test_distance_term_charges_every_step_away_from_the_goal(open_scene):
-    from compass.train.residual_rl import ResidualPPOCfg
+    from compass.train.config import ResidualPPOCfg
 
     weights = ResidualPPOCfg().reward_weights
     assert weights is not None and weights["distance"] < 0  # the RL default charges for stalling
@@ -270,3 +271,10 @@ def test_falls_off_keeps_a_legged_robot_up_under_wild_commands(open_scene):
 
     assert falls(True) >= 8  # every env falls at least once in 2 s
     assert falls(False) == 0
+
+
+def test_an_unknown_embodiment_or_reward_term_is_refused():
+    with pytest.raises(ConfigError, match="unknown embodiment 'r2d2'"):
+        NavVecEnv(SimCfg(num_envs=1, embodiment="r2d2"))
+    with pytest.raises(ValueError, match="unknown reward term 'speed_bonus'"):
+        SimCfg(reward_weights={"speed_bonus": 1.0})

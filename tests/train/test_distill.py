@@ -1,0 +1,74 @@
+"""``compass.train.distill``: one generalist distilled from the specialists' datasets."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from compass.config import ConfigError
+from compass.data.specialists import load_specialist_data
+from compass.eval.evaluate import evaluate_scene
+from compass.models.generalist import onehot_embedding, physical_embedding
+from compass.policies.closed_loop import GeneralistPolicy, policy_factory
+from compass.policies.loading import load_generalist
+from compass.sim.embodiments import get_embodiment
+from compass.train.config import DistillCfg
+from compass.train.distill import train_distill
+from tests.conftest import TINY_CAMERA, TINY_DISTILL
+
+
+@pytest.mark.parametrize("kind", ["physical", "onehot"])
+def test_a_distilled_generalist_runs_on_a_robot_it_was_not_trained_on(
+    kind, tiny_specialist_data, tiny_generalist_run, tmp_path
+):
+    if kind == TINY_DISTILL.embedding:
+        out = tiny_generalist_run
+    else:
+        cfg = dataclasses.replace(TINY_DISTILL, embedding=kind)
+        out = train_distill(tiny_specialist_data, tmp_path / f"gen_{kind}", cfg, show_progress=False)
+    g = load_generalist(out)
+    assert g.trained == ["h1"] and g.cfg.embedding == kind
+    name, factory = policy_factory(str(out))
+    assert name == f"generalist-{kind}"
+    policies: list[GeneralistPolicy] = []
+
+    def make(env):
+        policies.append(factory(env))
+        return policies[-1]
+
+    _, records = evaluate_scene(
+        make, "digit", "office", trials=2, num_envs=2, camera=TINY_CAMERA, pool_size=1, show_progress=False
+    )
+    # digit is conditioned on its own embedding (one-hot: the slot of its nearest trained robot)
+    digit = get_embodiment("digit")
+    expected = physical_embedding(digit) if kind == "physical" else onehot_embedding("digit", ["h1"], "h1")
+    assert len(policies) == 1 and torch.equal(policies[0].embedding, expected)
+    assert len(records) == 2 and all(
+        sum((r["success"], r["collision"], r["fall"], r["timeout"])) == 1 for r in records
+    )
+
+
+def test_distillation_fits_the_specialist_actions(tiny_specialist_data, tmp_path):
+    arrays, _ = load_specialist_data(tiny_specialist_data / "h1.h5")
+    out = train_distill(
+        tiny_specialist_data,
+        tmp_path / "gen_fit",
+        DistillCfg(steps=300, batch_size=64, lr=3e-3),
+        show_progress=False,
+    )
+    g = load_generalist(out)
+    p_hat = torch.from_numpy(arrays["p_hat"])
+    with torch.no_grad():
+        mean, _ = g.model(p_hat, physical_embedding(get_embodiment("h1")))
+    target = torch.from_numpy(arrays["action"])
+    baseline = ((target - target.mean(0)) ** 2).sum(-1).mean()
+    assert float(((mean - target) ** 2).sum(-1).mean()) < 0.5 * float(baseline)
+
+
+def test_distill_errors(tmp_path):
+    with pytest.raises(ConfigError, match="no specialist datasets"):
+        train_distill(tmp_path, tmp_path / "out", DistillCfg(steps=1))
+    with pytest.raises(ValueError, match="embedding must be"):
+        DistillCfg(embedding="learned")
