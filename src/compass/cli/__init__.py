@@ -36,4 +36,3 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(str(err))
     except KeyboardInterrupt:
         return _fail("interrupted (rerun the same command to resume)")
-
