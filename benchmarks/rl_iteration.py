@@ -7,14 +7,20 @@ iteration is left out as warm-up), the env-steps per second of the whole loop (r
 simulator + frozen base + actor, and the PPO update) and the ratio to the MLP critic:
 
     python benchmarks/rl_iteration.py --base runs/standard/il [--pools 4,1] [--iterations 4]
+
+``--breakdown`` instead profiles the MLP-critic loop (cProfile, set-up left out) and prints
+the share of the loop's time in each part: the simulator's step (its ray casting, shading and
+task drawing with A* planning inside it), the frozen base's forward pass and the PPO update.
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
 import dataclasses
 import json
 import os
+import pstats
 import statistics
 import tempfile
 import time
@@ -37,6 +43,43 @@ def seconds_per_iteration(base: str, cfg, iterations: int) -> float:
     return statistics.median(laps[1:])
 
 
+PARTS = {
+    "sim_step": ("compass/sim/env.py", "step"),
+    "sim_render": ("compass/sim/env.py", "_render"),
+    "sim_ray_cast": ("compass/sim/raycast.py", "cast"),
+    "sim_shade": ("compass/sim/camera.py", "shade"),
+    "sim_task_drawing": ("compass/sim/tasks.py", "draw_task"),
+    "sim_route_planning": ("compass/sim/planner.py", "plan"),
+    "base_forward": ("compass/models/world_model.py", "step"),
+    "ppo_update": ("rsl_rl/algorithms/ppo.py", "update"),
+}
+"""Functions whose cumulative time is reported (the sim_* parts are inside ``sim_step``)."""
+
+
+def breakdown(base: str, cfg, iterations: int) -> dict:
+    """Cumulative seconds and shares of the training loop (after set-up) per part in ``PARTS``."""
+    stamps: list[float] = []
+    profile = cProfile.Profile()
+
+    def lap(i: int, stats: dict) -> None:
+        stamps.append(time.perf_counter())
+        if i == 1:  # the first iteration's end: profile from here (set-up and warm-up left out)
+            profile.enable()
+
+    with tempfile.TemporaryDirectory() as out:
+        run = dataclasses.replace(cfg, iterations=iterations + 1, checkpoint_every=10**6)
+        train_residual(base, out, run, show_progress=False, on_iteration=lap)
+    profile.disable()
+    loop = stamps[-1] - stamps[0]
+    stats = pstats.Stats(profile).stats  # type: ignore[attr-defined]
+    row: dict = {"iterations": iterations, "loop_s": round(loop, 2)}
+    for part, (file, name) in PARTS.items():
+        cum = sum(v[3] for (f, _, fn), v in stats.items() if f.endswith(file) and fn == name)
+        row[f"{part}_s"] = round(cum, 2)
+        row[f"{part}_share"] = round(cum / loop, 3)
+    return row
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", default="runs/standard/il")
@@ -45,10 +88,17 @@ def main() -> None:
     parser.add_argument("--pools", default="4,1", help="depth-critic pooling factors to time")
     parser.add_argument("--iterations", type=int, default=4)
     parser.add_argument("--route", default=None, help="SimCfg.route (default: the preset's)")
+    parser.add_argument("--breakdown", action="store_true", help="where the MLP-critic loop's time goes")
     args = parser.parse_args()
     cfg = dataclasses.replace(get_preset(args.preset).rl, embodiment=args.embodiment)
     if args.route is not None:
         cfg = dataclasses.replace(cfg, route=args.route)
+    if args.breakdown:
+        row = breakdown(args.base, cfg, args.iterations)
+        steps = cfg.num_envs * cfg.steps_per_env * args.iterations
+        print(json.dumps({**row, "env_steps_per_s": round(steps / row["loop_s"]), "preset": args.preset,
+                          "embodiment": args.embodiment, "num_envs": cfg.num_envs, "cpus": os.cpu_count()}))  # fmt: skip
+        return
     mlp = seconds_per_iteration(args.base, cfg, args.iterations)
     common = {
         "preset": args.preset,
