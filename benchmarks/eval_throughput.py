@@ -17,7 +17,6 @@ import time
 from compass.eval.evaluate import evaluate_scene
 from compass.policies.closed_loop import policy_factory
 from compass.presets import get_preset
-from compass.sim.simcfg import CameraCfg
 
 
 def main() -> None:
@@ -33,7 +32,7 @@ def main() -> None:
     e = cfg.eval
     scenes = args.scenes.split(",") if args.scenes else [*e.scenes, *e.held_out_scenes]
     name, factory = policy_factory(args.policy)
-    camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
+    camera = cfg.camera
     total, trials_total = 0.0, 0
     for embodiment in args.embodiments.split(","):
         for scene in scenes:

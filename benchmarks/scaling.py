@@ -28,7 +28,6 @@ from pathlib import Path
 from compass import jobs, threads
 from compass.eval.cells import Cell, evaluate_cells
 from compass.presets import get_preset
-from compass.sim.simcfg import CameraCfg
 
 
 def _files(folder: Path) -> dict[str, str]:
@@ -56,8 +55,7 @@ def bench_eval(args: argparse.Namespace) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             cells = [Cell(Path(args.policy), emb, Path(tmp) / f"cell_{emb}.json", scenes) for emb in robots]
             t0 = time.perf_counter()
-            camera = CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
-            evaluate_cells(cells, cfg.eval, camera, workers, stage=name)
+            evaluate_cells(cells, cfg.eval, cfg.camera, workers, stage=name)
             wall = time.perf_counter() - t0
             written[name] = _files(Path(tmp))
         trials = len(robots) * len(scenes) * args.trials

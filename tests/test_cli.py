@@ -98,6 +98,24 @@ def test_version(capsys: pytest.CaptureFixture[str]) -> None:
     assert __version__ in capsys.readouterr().out
 
 
+def test_module_entry_point_and_a_light_parser() -> None:
+    """``python -m compass.cli`` (torchrun's way in) runs the command; ``--help`` loads no torch."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from compass.cli import build_parser\n"
+        "build_parser()\n"
+        "heavy = {'torch', 'numba', 'matplotlib', 'rsl_rl', 'tensorboard', 'scipy'}\n"
+        "print(sorted(heavy & set(sys.modules)))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+    done = subprocess.run([sys.executable, "-m", "compass.cli", "--version"], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == f"compass {__version__}"
+
+
 def test_export_and_play_cli(tiny_runs, tmp_path, capsys):
     out = tmp_path / "g.onnx"
     assert (

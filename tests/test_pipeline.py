@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-import compass.pipeline.stages as pipeline
+import compass.pipeline.stages as stages
 from compass.cli import main
 from compass.eval.benchmark import MODEL_LABELS
 from compass.policies.runs import latest_checkpoint, read_meta
@@ -76,7 +76,7 @@ class QuickRun:
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory: pytest.TempPathFactory) -> QuickRun:
     top = tmp_path_factory.mktemp("pipeline")
-    real = pipeline.train_residual
+    real = stages.train_residual
 
     def killed(base, out, cfg, **kw):
         # train one PPO iteration, then die mid-stage as a kill would
@@ -84,7 +84,7 @@ def quick_run(tmp_path_factory: pytest.TempPathFactory) -> QuickRun:
         raise KeyboardInterrupt
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(pipeline, "train_residual", killed)
+        mp.setattr(stages, "train_residual", killed)
         first = _pipeline(top)
     root = top / "quick"
     after_kill = _hashes(root)

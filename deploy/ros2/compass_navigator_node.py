@@ -20,7 +20,7 @@ makes ``Navigator.step`` return a zero command, which is published (the robot st
 logged with its reason. A route whose ``header.frame_id`` is not the odometry's is
 rejected with a warning (the robot keeps its previous route); an invalid one (no poses,
 NaN) makes the robot stop until a valid route or a new goal arrives. What this node wraps
-is what ``tests/test_export.py`` and ``tests/test_navigator_route.py`` cover.
+is what ``tests/runtime/test_navigator.py`` and ``tests/runtime/test_navigator_route.py`` cover.
 
     ros2 run compass_navigator compass_navigator_node --ros-args \
         -p model:=/path/to/g1.onnx -p embodiment:=g1

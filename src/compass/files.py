@@ -1,4 +1,6 @@
-"""Atomic writes: a file or folder appears at its path complete, or not at all.
+"""Output files: one atomic write, and the video formats the project writes.
+
+``atomic_output``: a file or folder appears at its path complete, or not at all.
 
 Torch-free and outside the layers (like ``compass.config``): every layer may import it.
 """

@@ -8,6 +8,7 @@ from typing import Any
 from compass.config import ConfigError
 from compass.data.config import RecordCfg, SpecialistRecordCfg
 from compass.eval.config import EvalCfg
+from compass.sim.simcfg import CameraCfg
 from compass.train.config import DistillCfg, ILCfg, ResidualPPOCfg
 
 
@@ -40,6 +41,11 @@ class PipelineCfg:
     distill_ablations: tuple[str, ...] = ("mse", "good")
     """Which Table 3 switches it distils (see ``DISTILL_ABLATIONS``)."""
 
+    @property
+    def camera(self) -> CameraCfg:
+        """The camera the base is trained with; every evaluation, recording and video uses it."""
+        return CameraCfg(self.il.model.image_height, self.il.model.image_width)
+
 
 RL_ABLATIONS: dict[str, dict[str, Any]] = {
     "curriculum": {"curriculum": True},
@@ -49,6 +55,8 @@ RL_ABLATIONS: dict[str, dict[str, Any]] = {
 """The paper's Table 2 switches (``ResidualPPOCfg`` fields), each against the default specialist."""
 DISTILL_ABLATIONS: dict[str, dict[str, Any]] = {"mse": {"loss": "mse"}, "good": {"data": "good"}}
 """The paper's Table 3 switches (``DistillCfg`` fields), each against the default KL / all-data generalist."""
+DISTILL_ABLATION_LABELS = {"mse": "MSE on the mean, all data", "good": "KL, successful episodes only"}
+"""How the ablation table names each Table 3 switch."""
 
 
 PRESETS: dict[str, PipelineCfg] = {

@@ -9,7 +9,8 @@ import h5py
 import numpy as np
 import pytest
 
-from compass.data.demos import DatasetError, load_demos, record_demos
+from compass.data.demos import load_demos, record_demos
+from compass.data.episodes import DatasetError
 from tests.conftest import RECORD
 
 

@@ -10,6 +10,13 @@ SHARD_SEED_STRIDE = 10_000_019
 """Shard k records with ``seed + k * SHARD_SEED_STRIDE`` (far from a resume's 1000-step offsets)."""
 
 
+def _hash_without_episodes(cfg: RecordCfg | SpecialistRecordCfg) -> str:
+    """12 hex digits of a recording config's fields but ``episodes`` (which a resume may raise)."""
+    d = asdict(cfg)
+    d.pop("episodes")
+    return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
 @dataclass(frozen=True)
 class RecordCfg:
     """What ``record_demos`` records."""
@@ -61,9 +68,7 @@ class RecordCfg:
     @property
     def config_hash(self) -> str:
         """Hash of everything but the episode count (which a resume may raise)."""
-        d = asdict(self)
-        d.pop("episodes")
-        return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+        return _hash_without_episodes(self)
 
 
 @dataclass(frozen=True)
@@ -79,6 +84,4 @@ class SpecialistRecordCfg:
     @property
     def config_hash(self) -> str:
         """Hash of everything but the episode count."""
-        d = asdict(self)
-        d.pop("episodes")
-        return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+        return _hash_without_episodes(self)

@@ -43,8 +43,7 @@ import numpy as np
 import torch
 
 from compass.data.config import RecordCfg
-from compass.data.episodes import DatasetError as DatasetError  # re-exported for callers
-from compass.data.episodes import EpisodeBuffers, EpisodeWriter, read_validated, stack_episode
+from compass.data.episodes import DatasetError, EpisodeBuffers, EpisodeWriter, read_validated, stack_episode
 from compass.sim.env import NavVecEnv
 from compass.sim.simcfg import CameraCfg, SimCfg
 from compass.teacher.controller import Teacher, TeacherCfg

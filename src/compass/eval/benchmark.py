@@ -1,4 +1,7 @@
-"""Benchmark report: the paper's Table 1 layout, a flat results.json, and SR / WTT bar plots.
+"""Reports from result files: the benchmark, a pipeline's summary and its ablation tables.
+
+The benchmark is the paper's Table 1 layout, a flat results.json and SR / WTT bar plots; the
+ablation tables are the analogues of its Tables 2-3.
 
 Reads the evaluation reports ``<model>_<embodiment>.json`` written by ``evaluate`` (and
 their per-trial ``.csv``) from a results folder.
@@ -197,7 +200,7 @@ def result_file(results_dir: Path, model: str, embodiment: str) -> Path:
     return results_dir / f"{model}_{embodiment}.json"
 
 
-SUMMARY_MODELS = ("base", "specialist", "generalist-physical", "generalist-onehot")
+SUMMARY_MODELS = tuple(m for m in MODEL_ORDER if m != "scratch")
 """The models a pipeline's summary lists, in this order."""
 
 
@@ -251,8 +254,8 @@ def _summary_rows(
                     wtt = "–" if r["wtt"] is None else f"{r['wtt']:.0f}"
                     row.append(f"{100 * r['sr']:.1f} / {wtt}")
             main = [cells[s]["sr"] for s in scenes if s in cells]
-            mean_sr = f"{100 * sum(main) / len(main):.1f}" if main else "–"
-            lines.append(f"| {emb} | {model} | " + " | ".join(row) + f" | {mean_sr} |")
+            mean = f"{100 * sum(main) / len(main):.1f}" if main else "–"
+            lines.append(f"| {emb} | {model} | " + " | ".join(row) + f" | {mean} |")
     return lines
 
 

@@ -14,24 +14,28 @@ from compass.config import ConfigError
 from compass.eval.benchmark import result_file, write_ablation_table
 from compass.eval.cells import Cell, cell_done, evaluate_cells
 from compass.jobs import Job, Workers, run_jobs
-from compass.pipeline.stages import Stage, distill_job, eval_camera, eval_path
-from compass.presets import DISTILL_ABLATIONS, RL_ABLATIONS, PipelineCfg
+from compass.pipeline.stages import Stage, distill_job, eval_path
+from compass.presets import DISTILL_ABLATION_LABELS, DISTILL_ABLATIONS, RL_ABLATIONS, PipelineCfg
 from compass.train.residual_rl import train_residual
 
 
-def ablation_jobs(cfg: PipelineCfg, root: Path) -> list[tuple[str, Path, str, Path]]:
-    """(kind, run folder, robot, result file) of every ablation evaluation."""
-    a = root / "ablations"
-    jobs = [
-        ("rl", a / f"rl_{v}", cfg.ablation_robot, a / "results" / f"rl-{v}_{cfg.ablation_robot}.json")
-        for v in cfg.rl_ablations
-    ]
+def _rl_result(root: Path, variant: str, robot: str) -> Path:
+    return result_file(root / "ablations" / "results", f"rl-{variant}", robot)
+
+
+def _gen_result(root: Path, variant: str, robot: str) -> Path:
+    return result_file(root / "ablations" / "results", f"gen-{variant}", robot)
+
+
+def ablation_cells(cfg: PipelineCfg, root: Path) -> list[Cell]:
+    """The evaluation cell of every ablation run (main families only)."""
+    runs = root / "ablations"
+    scenes = tuple(cfg.eval.scenes)
+    robot = cfg.ablation_robot
+    cells = [Cell(runs / f"rl_{v}", robot, _rl_result(root, v, robot), scenes) for v in cfg.rl_ablations]
     for v in cfg.distill_ablations:
-        jobs += [
-            ("distill", a / f"gen_{v}", emb, a / "results" / f"gen-{v}_{emb}.json")
-            for emb in cfg.rl_embodiments
-        ]
-    return jobs
+        cells += [Cell(runs / f"gen_{v}", e, _gen_result(root, v, e), scenes) for e in cfg.rl_embodiments]
+    return cells
 
 
 def run_ablations(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
@@ -68,9 +72,8 @@ def run_ablations(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
         for v in cfg.distill_ablations
     ]
     run_jobs(jobs, workers, stage="ablations")
-    cells = [Cell(run, emb, out, tuple(cfg.eval.scenes)) for _, run, emb, out in ablation_jobs(cfg, root)]
-    evaluate_cells(cells, cfg.eval, eval_camera(cfg), workers, "ablations eval")
-    table = write_ablations_table(cfg, root)
+    evaluate_cells(ablation_cells(cfg, root), cfg.eval, cfg.camera, workers, "ablations eval")
+    table = _write_table(cfg, root)
     print(table.read_text())
 
 
@@ -79,24 +82,21 @@ def ablations_done(cfg: PipelineCfg, root: Path) -> bool:
     if not cfg.ablations:
         return True
     return (
-        all(cell_done(out, cfg.eval.scenes) for *_, out in ablation_jobs(cfg, root))
+        all(cell_done(cell.out, cell.scenes) for cell in ablation_cells(cfg, root))
         and (root / "ablations" / "table.md").is_file()
     )
 
 
-def write_ablations_table(cfg: PipelineCfg, root: Path) -> Path:
+def _write_table(cfg: PipelineCfg, root: Path) -> Path:
     """ablations/table.md from the default models' and the ablation runs' result files."""
-    robot, a = cfg.ablation_robot, root / "results"
-    results = root / "ablations" / "results"
+    robot, robots = cfg.ablation_robot, cfg.rl_embodiments
     rl_rows = [("default (MLP critic, no curriculum, training mix)", eval_path(root, "specialist", robot))]
-    rl_rows += [(v.replace("_", " "), results / f"rl-{v}_{robot}.json") for v in cfg.rl_ablations]
-    labels = {"mse": "MSE on the mean, all data", "good": "KL, successful episodes only"}
+    rl_rows += [(v.replace("_", " "), _rl_result(root, v, robot)) for v in cfg.rl_ablations]
     distill_rows = [
-        ("KL, all data (default)", {e: result_file(a, "generalist-physical", e) for e in cfg.rl_embodiments})
+        ("KL, all data (default)", {e: eval_path(root, "generalist-physical", e) for e in robots})
     ]
     distill_rows += [
-        (labels.get(v, v), {e: results / f"gen-{v}_{e}.json" for e in cfg.rl_embodiments})
-        for v in DISTILL_ABLATIONS
+        (DISTILL_ABLATION_LABELS[v], {e: _gen_result(root, v, e) for e in robots}) for v in DISTILL_ABLATIONS
     ]
     out = root / "ablations" / "table.md"
     return write_ablation_table(out, list(cfg.eval.scenes), cfg.eval.trials, robot, rl_rows, distill_rows)

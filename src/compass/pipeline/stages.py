@@ -22,7 +22,6 @@ from compass.policies.closed_loop import policy_factory
 from compass.policies.runs import latest_checkpoint, read_meta
 from compass.presets import PipelineCfg
 from compass.progress import progress_bar
-from compass.sim.simcfg import CameraCfg
 from compass.train.config import DistillCfg
 from compass.train.distill import train_distill
 from compass.train.il import train_il
@@ -104,11 +103,6 @@ def straight_path(root: Path, model: str, embodiment: str) -> Path:
     return result_file(root / "results" / "straight", model, embodiment)
 
 
-def eval_camera(cfg: PipelineCfg) -> CameraCfg:
-    """The camera the base was trained with (every evaluation and video uses it)."""
-    return CameraCfg(cfg.il.model.image_height, cfg.il.model.image_width)
-
-
 def model_rows(cfg: PipelineCfg, root: Path, model: str) -> list[tuple[str, Path]]:
     """(robot, policy folder) of every benchmark row of ``model``."""
     if model == "base":
@@ -133,7 +127,7 @@ def _cells(cfg: PipelineCfg, root: Path, model: str) -> list[Cell]:
 
 def _evaluate_all(cfg: PipelineCfg, root: Path, models: list[str], workers: Workers, stage: str) -> None:
     cells = [c for m in models for c in _cells(cfg, root, m)]
-    evaluate_cells(cells, cfg.eval, eval_camera(cfg), workers, stage)
+    evaluate_cells(cells, cfg.eval, cfg.camera, workers, stage)
 
 
 def _all_done(cfg: PipelineCfg, root: Path, model: str) -> bool:
@@ -244,7 +238,7 @@ def video_job(cfg: PipelineCfg, policy_dir: Path, embodiment: str, out: Path) ->
 
     _, factory = policy_factory(str(policy_dir))
     sim = SimCfg(
-        num_envs=1, embodiment=embodiment, scene=cfg.video_scene, seed=cfg.eval.seed, camera=eval_camera(cfg)
+        num_envs=1, embodiment=embodiment, scene=cfg.video_scene, seed=cfg.eval.seed, camera=cfg.camera
     )
     env = NavVecEnv(sim)
     try:

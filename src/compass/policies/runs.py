@@ -69,6 +69,8 @@ def save_checkpoint(
     ckpt_root = run_dir / "checkpoints"
     name = f"step_{step:07d}"
     final = ckpt_root / name
+    for stale in ckpt_root.glob(".step_*.partial"):  # left by a writer killed without clean-up
+        shutil.rmtree(stale, ignore_errors=True)
     with atomic_output(final) as tmp:
         tmp.mkdir()
         save_file(

@@ -1,6 +1,7 @@
-"""Pinhole camera: ray generation and RGB / depth / semantic images from ray hits.
+"""The camera: its rays in the world and RGB / depth / semantic images from ray hits.
 
-Camera frame: x forward, y left, z up. Ray directions are built with a unit forward
+The pinhole model itself (image size, field of view, camera-frame rays) is
+``compass.sim.simcfg.CameraCfg``. Camera frame: x forward, y left, z up. Ray directions are built with a unit forward
 component, so the ray parameter t returned by the engine *is* the depth along the optical
 axis (z-depth), in metres. RGB is class colour x per-box colour x procedural texture x
 Lambert shading under a per-episode randomised light, with a little distance haze.

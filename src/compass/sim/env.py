@@ -5,7 +5,7 @@ world (``compass.sim.instances``). ``step`` takes (N, 3) commands (vx m/s, vy m/
 applies them through the embodiment's locomotion model, checks collision and falls, computes
 rewards, resets finished envs automatically with a new task each (``compass.sim.tasks``) and
 renders every camera in one ray-engine call. ``compass.sim.simcfg.SimCfg`` configures it.
-(About 430 lines: the step loop of reset, step, observe and render stays in one class.)
+(A little over 400 lines: the step loop of reset, step, observe and render stays in one class.)
 
 Observations (a dict of torch tensors, N first):
 

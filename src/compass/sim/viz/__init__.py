@@ -11,7 +11,6 @@
 from compass.sim.viz.drawing import TopDownMap, footprint_outline, map_background, render_view
 from compass.sim.viz.scripted import Obs, Policy, random_policy, scripted_policy
 from compass.sim.viz.video import (
-    VIDEO_SUFFIXES,
     VideoFrames,
     record_video,
     rollout_frames,
@@ -20,7 +19,6 @@ from compass.sim.viz.video import (
 )
 
 __all__ = [
-    "VIDEO_SUFFIXES",
     "Obs",
     "Policy",
     "TopDownMap",
