@@ -146,6 +146,26 @@ CASES = [
     Case("robot-negative-bob", lambda t: _view(t, robot=_robot(t, locomotion__bob_amplitude=-0.1)), "bob"),
     Case("robot-huge-footprint", lambda t: _view(t, robot=_robot(t, footprint__radius=12.0)), "footprint"),
     Case("robot-string-number", lambda t: _view(t, robot=_robot(t, height="tall")), "height"),
+    # random bodies
+    Case(
+        "bodies-unknown-kind", lambda t: ["sim", "bodies", "--kinds", "tank", "--out", str(t / "b")], "tank"
+    ),
+    Case(
+        "bodies-too-far",
+        lambda t: [
+            "sim",
+            "bodies",
+            "--kinds",
+            "humanoid",
+            "--exclude",
+            "h1",
+            "--min-distance",
+            "50",
+            "--out",
+            str(t / "b"),
+        ],
+        "at least 50.0 from ['h1']",
+    ),
     # scene files and ROS maps
     Case("scene-5km", lambda t: _view(t, scene=_scene(t, [0, 0, 5000, 5000])), "200 m a side"),
     Case("scene-too-small", lambda t: _view(t, scene=_scene(t, [0, 0, 1.5, 1.5])), "too small"),

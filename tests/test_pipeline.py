@@ -211,14 +211,24 @@ def test_a_rerun_skips_every_stage_and_changes_no_file(run_copy):
 def test_force_redoes_that_stage_only(run_copy):
     root = run_copy / "quick"
     before = _hashes(root)
-    mtimes = {p: p.stat().st_mtime_ns for p in (root / "results").glob("base_*.json")}
-    code, out, _ = _pipeline(run_copy, "--force", "eval_base", *WORKERS)
-    assert code == 0 and "eval_base: running" in out and "il: done, skipping" in out
-    assert "rl: done, skipping" in out and "eval_specialists: done, skipping" in out
-    assert mtimes and all(p.stat().st_mtime_ns != t for p, t in mtimes.items())  # evaluated again ...
+    redone = sorted(root.glob("generalist_*/checkpoints/*/*.safetensors"))
+    mtimes = {p: p.stat().st_mtime_ns for p in redone}
+    code, out, _ = _pipeline(run_copy, "--force", "distill")
+    assert code == 0 and "distill: running" in out and "record: done, skipping" in out
+    assert "eval_generalist: done, skipping" in out and "il: done, skipping" in out
+    assert mtimes and all(p.stat().st_mtime_ns != t for p, t in mtimes.items())  # trained again ...
     after = _hashes(root)
-    for f in ("il/latest", "results/specialist_h1.json", *(str(p.relative_to(root)) for p in mtimes)):
-        assert after[f] == before[f], f  # ... to the same numbers (seeded); the rest untouched
+    for f in (
+        "il/latest",
+        "results/generalist-physical_h1.json",
+        *(str(p.relative_to(root)) for p in mtimes),
+    ):
+        assert after[f] == before[f], f  # ... to the same weights (seeded); the rest untouched
+
+    def others(hashes: dict[str, str]) -> dict[str, str]:  # outside the redone stage's folders
+        return {f: h for f, h in hashes.items() if f != "timings.json" and not f.startswith("generalist_")}
+
+    assert others(after) == others(before)
 
 
 def test_compass_benchmark_reuses_the_evaluated_cells_and_writes_the_report_elsewhere(run_copy):

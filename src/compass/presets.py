@@ -65,7 +65,7 @@ PRESETS: dict[str, PipelineCfg] = {
         record=RecordCfg(episodes=24, num_envs=8, pool_size=2, shards=2),
         il=ILCfg(steps=40, batch_size=8, seq_len=4, eval_every=20, checkpoint_every=20),
         rl=ResidualPPOCfg(num_envs=8, pool_size=2, steps_per_env=16, iterations=3, checkpoint_every=1),
-        eval=EvalCfg(trials=8, num_envs=8, embodiments=("carter", "h1"), pool_size=2, episode_length=64),
+        eval=EvalCfg(trials=4, num_envs=4, embodiments=("carter", "h1"), pool_size=2, episode_length=32),
         rl_embodiments=("h1",),
         videos=(("generalist-physical", "h1"),),
         video_steps=12,

@@ -10,6 +10,7 @@ import yaml
 
 from compass.models.config import ONEHOT_DIM, PHYSICAL_DIM
 from compass.models.generalist import gaussian_kl, nearest_trained, onehot_embedding, physical_embedding
+from compass.sim.bodies import FEATURE_HI, FEATURE_LO
 from compass.sim.embodiments import get_embodiment
 
 
@@ -35,7 +36,10 @@ def test_physical_embedding_of_a_yaml_robot(tmp_path):
     path.write_text(yaml.safe_dump(robot))
     e = physical_embedding(get_embodiment(str(path)))
     assert e.shape == (PHYSICAL_DIM,)
-    assert e[0] == pytest.approx(1.5 / 2.0) and e[3] == pytest.approx(1.2 / 2.0)
+    # normalised by the body generator's fixed ranges: height in [0.3, 2.0] m
+    lo, hi = FEATURE_LO[0], FEATURE_HI[0]
+    assert (lo, hi) == (0.3, 2.0)
+    assert e[0] == pytest.approx((1.5 - lo) / (hi - lo))
     assert e[10] == 0.0  # cannot fall
     assert bool(torch.isfinite(e).all()) and float(e.abs().max()) <= 1.5
     # different robots get different embeddings, similar robots similar ones

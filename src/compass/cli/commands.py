@@ -57,6 +57,24 @@ def cmd_sim_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sim_bodies(args: argparse.Namespace) -> int:
+    """``compass sim bodies``: draw random robot bodies and write each as robot YAML."""
+    from compass.sim.bodies import physical_features, sample_bodies, save_body
+    from compass.sim.embodiments import get_embodiment
+
+    exclude = [get_embodiment(e.strip()) for e in args.exclude.split(",") if e.strip()]
+    bodies = sample_bodies(args.n, args.seed, args.kinds, exclude=exclude, min_distance=args.min_distance)
+    for body in bodies:
+        path = save_body(body, args.out)
+        feats = physical_features(body)
+        print(
+            f"{path}: {body.kind}, {body.height:.2f} m, {body.footprint.shape}, "
+            f"vx <= {body.limits.vx_max:.2f} m/s, lag {body.locomotion.lag_tau:.2f} s "
+            f"(features {min(feats):.2f}..{max(feats):.2f})"
+        )
+    return 0
+
+
 def cmd_sim_video(args: argparse.Namespace) -> int:
     """``compass sim video``: roll out a scripted or random policy and write .mp4 / .gif."""
     import torch

@@ -16,6 +16,7 @@ from compass import __version__, threads
 from compass.cli import commands as handlers
 from compass.files import VIDEO_SUFFIXES
 from compass.presets import PRESETS
+from compass.sim.bodies import KINDS
 from compass.sim.scenes import EVAL_FAMILIES
 from compass.sim.simcfg import ROUTE_KINDS
 
@@ -123,6 +124,19 @@ def _out_file(*suffixes: str) -> Callable[[str], Path]:
     return parse
 
 
+def _choices(known: tuple[str, ...]) -> Callable[[str], tuple[str, ...]]:
+    """An argparse type: a comma list of names from ``known``."""
+
+    def parse(text: str) -> tuple[str, ...]:
+        names = tuple(t.strip() for t in text.split(",") if t.strip())
+        bad = [n for n in names if n not in known]
+        if bad or not names:
+            raise argparse.ArgumentTypeError(f"expected a comma list of {', '.join(known)}, got '{text}'")
+        return names
+
+    return parse
+
+
 def _out_dir(text: str) -> Path:
     """An argparse type: a folder that exists or can be created, and written."""
     path = Path(text)
@@ -173,6 +187,23 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument("--steps", type=_count(1), default=300, help="control steps (0.1 s each)")
     bag.add_argument("--out", required=True, type=_out_file(".mcap"), help="output .mcap file")
     bag.set_defaults(handler=handlers.cmd_sim_bag)
+    bodies = sim_commands.add_parser("bodies", help="random robot bodies as robot YAML files")
+    bodies.add_argument("--n", type=_count(1), default=8, help="how many bodies (kinds in turn)")
+    bodies.add_argument("--seed", type=int, default=0, help="seed of the draw")
+    bodies.add_argument(
+        "--kinds",
+        type=_choices(KINDS),
+        default=KINDS,
+        help=f"comma list of kinds (default: {','.join(KINDS)})",
+    )
+    bodies.add_argument(
+        "--exclude", default="", help="comma list of robots (names or YAML) no body may come near"
+    )
+    bodies.add_argument(
+        "--min-distance", type=float, default=0.3, help="smallest feature distance to an --exclude robot"
+    )
+    bodies.add_argument("--out", required=True, type=_out_dir, help="folder for the <name>.yaml files")
+    bodies.set_defaults(handler=handlers.cmd_sim_bodies)
 
     pipeline = commands.add_parser("pipeline", help="run the COMPASS workflow with stage checkpoints")
     pipeline.add_argument("--preset", choices=tuple(PRESETS), default="standard")

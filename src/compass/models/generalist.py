@@ -16,39 +16,17 @@ import torch
 from torch import nn
 
 from compass.models.config import ONEHOT_DIM, PHYSICAL_DIM, GeneralistCfg
+from compass.sim.bodies import body_distance, physical_features
 from compass.sim.embodiments import Embodiment
 
 
-def _physical_features(emb: Embodiment) -> list[float]:
-    """Raw physical descriptors, each roughly in [0, 1] after the fixed scaling below."""
-    loc, lim, fp = emb.locomotion, emb.limits, emb.footprint
-
-    def finite(x: float, cap: float) -> float:
-        return cap if not math.isfinite(x) else min(x, cap)
-
-    return [
-        emb.height / 2.0,
-        fp.inscribed_radius / 0.6,
-        fp.circumscribed_radius / 0.8,
-        emb.camera.height / 2.0,
-        lim.vx_max / 2.0,
-        lim.vy_max / 1.0,
-        lim.wz_max / 2.0,
-        loc.lag_tau / 0.6,
-        finite(loc.accel_limit, 8.0) / 8.0,
-        loc.command_delay_steps / 3.0,
-        float(loc.can_fall),
-        finite(loc.max_brake_decel, 6.0) / 6.0,
-        finite(loc.max_lateral_accel, 6.0) / 6.0,
-        finite(loc.max_centripetal, 6.0) / 6.0,
-        loc.tracking_noise / 0.1,
-        (loc.bob_amplitude + loc.sway_amplitude) / 0.1,
-    ]
-
-
 def physical_embedding(emb: Embodiment) -> torch.Tensor:
-    """(16,) embedding from size, camera height, velocity limits and response parameters."""
-    feats = _physical_features(emb)
+    """(16,) embedding from size, camera height, velocity limits and response parameters.
+
+    The features of ``compass.sim.bodies.physical_features``, normalised by the body
+    generator's fixed ranges (never by the robots trained on).
+    """
+    feats = physical_features(emb)
     assert len(feats) == PHYSICAL_DIM
     return torch.tensor(feats, dtype=torch.float32)
 
@@ -64,9 +42,8 @@ def onehot_embedding(name: str, trained: Sequence[str], nearest: str | None = No
 
 
 def nearest_trained(emb: Embodiment, trained: Sequence[Embodiment]) -> str:
-    """The trained robot whose physical embedding is closest to ``emb``'s."""
-    target = physical_embedding(emb)
-    dists = [float(torch.linalg.norm(physical_embedding(t) - target)) for t in trained]
+    """The trained robot whose physical embedding is closest to ``emb``'s (``body_distance``)."""
+    dists = [body_distance(emb, t) for t in trained]
     return trained[dists.index(min(dists))].name
 
 
