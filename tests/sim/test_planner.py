@@ -103,6 +103,9 @@ def test_update_replans_for_a_new_episode_a_new_goal_or_a_robot_off_its_path():
     other = np.array([1.05, 3.05, 0.0])
     assert update(2.05, 2.0, goal=other) == [0] and planner.plans == 3
     np.testing.assert_allclose(planner.paths[0][-1], other[:2])
+    # the same goal in float32 (2e-8 m off) is not a new goal; 1 mm off is
+    assert update(2.05, 2.0, goal=other.astype(np.float32)) == [] and planner.plans == 3
+    assert planner.needs_plan(0, other + [0.0, 1e-3, 0.0], fresh=False)
     assert update(2.05, 2.0, goal=other, fresh=True) == [0] and planner.plans == 4
     # new maps forget every path
     planner.set_maps([_room()])

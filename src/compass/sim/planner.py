@@ -84,7 +84,14 @@ class RoutePlanner:
 
     def needs_plan(self, i: int, goal: np.ndarray, fresh: bool) -> bool:
         """Whether env ``i`` has no path for ``goal`` yet (none, a new episode, or a new goal)."""
-        return self.paths[i] is None or bool(fresh) or not np.allclose(goal[:2], self._goal_seen[i])
+        if self.paths[i] is None or bool(fresh):
+            return True
+        # np.allclose's rule (rtol 1e-5, atol 1e-8) on two floats, without its 0.2 ms per call
+        seen = self._goal_seen[i]
+        return not all(
+            abs(float(g) - float(s)) <= 1e-8 + 1e-5 * abs(float(s))
+            for g, s in zip(goal[:2], seen, strict=True)
+        )
 
     def strayed(self, i: int, pose: np.ndarray) -> bool:
         """Advance env ``i``'s progress to ``pose``; whether it is too far from its path."""
