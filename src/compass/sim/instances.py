@@ -50,6 +50,13 @@ class SceneInstance:
         """(H, W) bool: cells where the robot's centre may go (``components > 0``)."""
         return self.components > 0
 
+    @functools.cached_property
+    def valid_mask(self) -> np.ndarray:
+        """(H * W,) bool over flat cell indices: ``valid_cells`` as a lookup table."""
+        mask = np.zeros(self.omap.shape[0] * self.omap.shape[1], dtype=bool)
+        mask[self.valid_cells] = True
+        return mask
+
     def free_span(self) -> float:
         """Diagonal (m) of the box round the cells a start or goal may use (0: none)."""
         if self.valid_cells.size == 0:

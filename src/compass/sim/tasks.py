@@ -65,7 +65,7 @@ def sample_task(
         inside = (gr >= 0) & (gr < h) & (gc >= 0) & (gc < w)
         ok = np.zeros(GOAL_CANDIDATES, dtype=bool)
         flat = gr[inside] * w + gc[inside]
-        ok[inside] = np.isin(flat, inst.valid_cells) & (inst.components.ravel()[flat] == comp)
+        ok[inside] = inst.valid_mask[flat] & (inst.components.ravel()[flat] == comp)
         if ok.any():
             k = int(np.argmax(ok))
             goal = omap.cell_to_world(gr[k], gc[k])
