@@ -72,3 +72,33 @@ def test_distill_errors(tmp_path):
         train_distill(tmp_path, tmp_path / "out", DistillCfg(steps=1))
     with pytest.raises(ValueError, match="embedding must be"):
         DistillCfg(embedding="learned")
+
+
+def test_a_left_out_robots_data_is_absent_from_its_generalist(tiny_specialist_data, tmp_path):
+    import shutil
+
+    import h5py
+
+    from compass.policies.runs import latest_checkpoint, read_meta
+
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(tiny_specialist_data / "h1.h5", data / "h1.h5")
+    shutil.copy(tiny_specialist_data / "h1.h5", data / "g1.h5")
+    with h5py.File(data / "g1.h5", "r+") as f:  # the same rows, recorded "on g1"
+        f.attrs["embodiment"] = "g1"
+        g1_rows = len(f["action"])
+    cfg = dataclasses.replace(TINY_DISTILL, steps=5)
+    both = read_meta(latest_checkpoint(train_distill(data, tmp_path / "both", cfg, show_progress=False)))
+    assert both["trained"] == ["h1", "g1"] and both["rows"] == 2 * g1_rows
+    out = train_distill(
+        data, tmp_path / "no_h1", dataclasses.replace(cfg, exclude=("h1",)), show_progress=False
+    )
+    meta = read_meta(latest_checkpoint(out))
+    assert meta["trained"] == ["g1"] and meta["rows"] == g1_rows and meta["config"]["exclude"] == ["h1"]
+    with pytest.raises(ConfigError, match="no dataset of 'digit'"):
+        train_distill(data, tmp_path / "x", dataclasses.replace(cfg, exclude=("digit",)), show_progress=False)
+    with pytest.raises(ConfigError, match="every dataset is excluded"):
+        train_distill(
+            data, tmp_path / "y", dataclasses.replace(cfg, exclude=("h1", "g1")), show_progress=False
+        )

@@ -258,7 +258,10 @@ def cmd_distill(args: argparse.Namespace) -> int:
     from compass.train.config import DistillCfg
     from compass.train.distill import train_distill
 
-    cfg = DistillCfg(embedding=args.embedding, loss=args.loss, data=args.episodes, steps=args.steps)
+    exclude = tuple(e.strip() for e in args.exclude.split(",") if e.strip())
+    cfg = DistillCfg(
+        embedding=args.embedding, loss=args.loss, data=args.episodes, steps=args.steps, exclude=exclude
+    )
     run = train_distill(args.data, args.out, cfg)
     print(f"trained generalist in {run}")
     return 0

@@ -311,6 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--episodes", choices=("all", "good"), default="all", help="all episodes or successful ones"
     )
     dis.add_argument("--steps", type=_count(1), default=4000)
+    dis.add_argument(
+        "--exclude", default="", help="comma list of robots whose datasets are left out (leave-one-out)"
+    )
     dis.set_defaults(handler=handlers.cmd_distill)
 
     ev = commands.add_parser("eval", help="closed-loop SR / WTT of a policy")

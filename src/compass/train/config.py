@@ -136,6 +136,9 @@ class DistillCfg:
     lr: float = 1e-3
     hidden: tuple[int, ...] = (512, 256, 128)
     seed: int = 0
+    exclude: tuple[str, ...] = ()
+    """Robots whose datasets are left out (leave-one-out: a generalist that never saw them);
+    a dataset's robot is its ``embodiment`` attribute, or that file's stem for a YAML robot."""
 
     def __post_init__(self) -> None:
         if self.embedding not in ("physical", "onehot"):

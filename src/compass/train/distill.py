@@ -34,20 +34,28 @@ CANONICAL_ORDER = ("carter", "h1", "g1", "spot")
 def train_distill(
     data_dir: str | Path, out_dir: str | Path, cfg: DistillCfg, show_progress: bool = True
 ) -> Path:
-    """Train a generalist on every ``*.h5`` specialist dataset in ``data_dir``."""
+    """Train a generalist on every ``*.h5`` specialist dataset in ``data_dir`` (but ``cfg.exclude``'s)."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     files = sorted(data_dir.glob("*.h5"))
     if not files:
         raise ConfigError(f"{data_dir}: no specialist datasets (*.h5); record them with `compass record`")
     torch.manual_seed(cfg.seed)
-    parts, names, bases = [], [], set()
+    parts, names, bases, left_out = [], [], set(), set()
     for f in files:
         arrays, attrs = load_specialist_data(f)
         name = str(attrs["embodiment"])
+        if left := {name, Path(name).stem} & set(cfg.exclude):
+            left_out |= left
+            continue
         keep = arrays["success"] if cfg.data == "good" else np.ones(len(arrays["action"]), bool)
         parts.append((name, {k: torch.from_numpy(v[keep]) for k, v in arrays.items()}))
         names.append(name)
         bases.add(str(read_meta(latest_checkpoint(attrs["specialist"]) or attrs["specialist"])["base"]))
+    missing = sorted(set(cfg.exclude) - left_out)
+    if missing:
+        raise ConfigError(f"exclude: no dataset of '{missing[0]}' in {data_dir} to leave out")
+    if not parts:
+        raise ConfigError(f"{data_dir}: every dataset is excluded ({', '.join(cfg.exclude)})")
     if len(bases) != 1:
         raise ConfigError(f"{data_dir}: specialists were trained on different base policies: {sorted(bases)}")
     trained = [n for n in CANONICAL_ORDER if n in names] + sorted(
