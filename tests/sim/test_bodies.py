@@ -10,10 +10,12 @@ import torch
 
 from compass.sim.bodies import (
     BODY_RANGES,
+    FEATURE_HI,
     FEATURE_LO,
     FEATURES,
     HOLONOMIC_VY,
     KINDS,
+    _raw_features,
     body_distance,
     physical_features,
     sample_bodies,
@@ -123,9 +125,11 @@ def test_shipped_robots_lie_inside_the_generator_ranges():
 
 
 def test_features_normalised_by_the_ranges_not_the_training_robots():
-    for body in BODIES:
-        feats = np.array(physical_features(body))
-        assert (feats >= -1e-9).all() and (feats <= 1 + 1e-9).all(), body.name
+    for body in sample_bodies(900, seed=1):  # the ranges' corners bound every body, unclipped
+        raw = np.array(_raw_features(body))
+        finite = np.isfinite(raw)
+        assert (raw[finite] >= FEATURE_LO[finite] - 1e-9).all(), body.name
+        assert (raw[finite] <= FEATURE_HI[finite] + 1e-9).all(), body.name
     # the extremes of the ranges are reached: the normalisation is the ranges' extent
     every = np.array([physical_features(b) for b in sample_bodies(900, seed=0)])
     assert (every.min(0) < 0.15).all() and (every.max(0) > 0.85).all()
@@ -148,6 +152,9 @@ def test_left_out_robots_have_no_near_twin():
     assert min(body_distance(b, h1) for b in kept) >= near + 0.2
     with pytest.raises(ValueError, match="no humanoid body at least 100"):
         sample_bodies(1, seed=5, kinds=("humanoid",), exclude=[h1], min_distance=100.0, max_tries=20)
+    for bad in ({"kinds": ()}, {"kinds": ("tank",)}, {"min_distance": float("nan")}, {"max_tries": 0}):
+        with pytest.raises(ValueError, match="need n|kinds must be"):
+            sample_bodies(1, **bad)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("kind", KINDS)

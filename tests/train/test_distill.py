@@ -102,3 +102,52 @@ def test_a_left_out_robots_data_is_absent_from_its_generalist(tiny_specialist_da
         train_distill(
             data, tmp_path / "y", dataclasses.replace(cfg, exclude=("h1", "g1")), show_progress=False
         )
+
+
+def test_a_yaml_robot_is_left_out_by_its_file_or_its_stem(tiny_specialist_data, tmp_path):
+    import shutil
+
+    import h5py
+
+    from compass.policies.runs import latest_checkpoint, read_meta
+    from compass.sim.bodies import sample_bodies, save_body
+
+    body = save_body(sample_bodies(1, seed=0)[0], tmp_path / "bodies")
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(tiny_specialist_data / "h1.h5", data / "h1.h5")
+    shutil.copy(tiny_specialist_data / "h1.h5", data / "body.h5")
+    with h5py.File(data / "body.h5", "r+") as f:
+        f.attrs["embodiment"] = str(body)
+    cfg = dataclasses.replace(TINY_DISTILL, steps=5)
+    for name in (body.stem, str(body.parent / "." / body.name)):
+        out = train_distill(
+            data,
+            tmp_path / name.replace("/", "_"),
+            dataclasses.replace(cfg, exclude=(name,)),
+            show_progress=False,
+        )
+        assert read_meta(latest_checkpoint(out))["trained"] == ["h1"]
+    with pytest.raises(ConfigError, match="no dataset of 'h1.yaml'"):  # a YAML path is a file, not a name
+        train_distill(
+            data, tmp_path / "z", dataclasses.replace(cfg, exclude=("h1.yaml",)), show_progress=False
+        )
+
+
+def test_a_generalist_of_another_embedding_normalisation_is_refused(tiny_generalist_run, tmp_path):
+    import json
+    import shutil
+
+    from compass.policies.runs import CheckpointError, latest_checkpoint
+
+    old = tmp_path / "old"
+    shutil.copytree(tiny_generalist_run, old, symlinks=True)
+    meta_file = latest_checkpoint(old) / "meta.json"
+    assert latest_checkpoint(old).resolve().is_relative_to(old.resolve())
+    meta = json.loads(meta_file.read_text())
+    assert meta["physical_norm"] == "body-ranges-v1"
+    del meta["physical_norm"]
+    meta_file.write_text(json.dumps(meta))
+    load_generalist(tiny_generalist_run)  # the original still loads
+    with pytest.raises(CheckpointError, match="distil it again"):
+        load_generalist(old)

@@ -27,6 +27,7 @@ from compass.models.generalist import (
 from compass.models.residual import ResidualActor
 from compass.models.world_model import BaseNavigator
 from compass.policies.runs import CheckpointError, load_checkpoint, load_weights, resolve_checkpoint
+from compass.sim.bodies import FEATURE_NORM
 from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.sim.simcfg import CameraCfg
 
@@ -118,6 +119,11 @@ def load_generalist(run_dir: str | Path) -> LoadedGeneralist:
 
 def _generalist(ckpt: Path, meta: dict[str, Any]) -> LoadedGeneralist:
     spec = GeneralistSpec(str(meta["config"]["embedding"]), tuple(int(h) for h in meta["config"]["hidden"]))
+    if spec.embedding == "physical" and meta.get("physical_norm") != FEATURE_NORM:
+        raise CheckpointError(
+            f"{ckpt}: trained on physical embeddings normalised as {meta.get('physical_norm', 'before body ranges')!r}, "
+            f"not {FEATURE_NORM!r}; distil it again (`compass distill`; in a pipeline run `--force distill`, then `--force eval_generalist`)"
+        )
     model = Generalist(
         GeneralistCfg(input_dim=int(meta["input_dim"]), embedding=spec.embedding, hidden=spec.hidden)
     )

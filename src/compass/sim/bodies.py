@@ -123,8 +123,8 @@ BODY_RANGES: dict[str, dict[str, Span]] = {
 }
 """Per kind, the interval each parameter is drawn from. Camera height is a fraction of the
 body height (a quadruped's head camera may sit above its back); a box footprint's width is
-at most its length (every ``box_width.lo`` <= ``box_length.lo``); the camera's forward
-offset at most half the body's length."""
+drawn from ``[box_width.lo, min(box_width.hi, length)]`` (every ``box_width.lo`` <=
+``box_length.lo``); the camera's forward offset is cut to half the body's length."""
 
 WHEELED_BOX_SHARE = 0.5
 """Share of wheeled bodies with a box footprint (the rest are round)."""
@@ -230,6 +230,10 @@ def _feature_bounds() -> tuple[np.ndarray, np.ndarray]:
 FEATURE_LO, FEATURE_HI = _feature_bounds()
 """Each feature's extent over ``BODY_RANGES`` (all kinds): the embedding's fixed normalisation."""
 
+FEATURE_NORM = "body-ranges-v1"
+"""Names the normalisation above; a physical-embedding generalist stores it in its metadata
+and one trained with another normalisation is refused (change it with ``BODY_RANGES``)."""
+
 
 def physical_features(emb: Embodiment) -> list[float]:
     """The 16 physical features of a robot, each mapped from its range to [0, 1].
@@ -258,7 +262,8 @@ def sample_body(rng: np.random.Generator, kind: str, name: str) -> Embodiment:
         length = 2 * fp.radius
     else:
         length = r["box_length"].draw(rng)
-        fp = Footprint("box", length=length, width=min(r["box_width"].draw(rng), length))
+        width = Span(r["box_width"].lo, min(r["box_width"].hi, length)).draw(rng)
+        fp = Footprint("box", length=length, width=width)
     vy = r["vy_max"].draw(rng)
     if kind == "wheeled" and rng.random() < HOLONOMIC_SHARE:
         vy = HOLONOMIC_VY.draw(rng)
@@ -311,19 +316,23 @@ def sample_bodies(
     min_distance: float = 0.0,
     max_tries: int = 1000,
 ) -> list[Embodiment]:
-    """``n`` bodies, kinds in turn, named ``body_<seed>_<i>``; the same seed gives the same bodies.
+    """``n`` bodies, kinds in turn, named ``<kind>_<seed>_<i>``; the same seed gives the same bodies.
 
     A body within ``min_distance`` (``body_distance``) of a robot in ``exclude`` is redrawn,
     so a left-out robot has no near twin among them.
     """
-    if n < 0 or min_distance < 0:
-        raise ValueError("n and min_distance must be >= 0")
+    if n < 0 or not min_distance >= 0 or max_tries < 1:
+        raise ValueError(
+            f"need n >= 0, min_distance >= 0 and max_tries >= 1 (got {n}, {min_distance}, {max_tries})"
+        )
+    if not kinds or set(kinds) - set(KINDS):
+        raise ValueError(f"kinds must be a non-empty list of {', '.join(KINDS)}, got {list(kinds)}")
     rng = np.random.default_rng(seed)
     bodies: list[Embodiment] = []
     for i in range(n):
         kind = kinds[i % len(kinds)]
         for _ in range(max_tries):
-            body = sample_body(rng, kind, f"body_{seed}_{i:03d}")
+            body = sample_body(rng, kind, f"{kind}_{seed}_{i:03d}")
             if all(body_distance(body, e) >= min_distance for e in exclude):
                 break
         else:

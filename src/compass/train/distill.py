@@ -25,10 +25,25 @@ from compass.policies.runs import (
     save_checkpoint,
 )
 from compass.progress import progress_bar
+from compass.sim.bodies import FEATURE_NORM
 from compass.sim.embodiments import get_embodiment
 from compass.train.config import DistillCfg
 
 CANONICAL_ORDER = ("carter", "h1", "g1", "spot")
+
+
+def _same_robot(wanted: str, recorded: str) -> bool:
+    """Whether ``--exclude`` entry ``wanted`` names the robot a dataset was ``recorded`` on.
+
+    The same name, the same YAML file (however its path is written), or a YAML robot's stem.
+    """
+    if wanted == recorded:
+        return True
+    if not recorded.endswith((".yaml", ".yml")):
+        return False
+    if wanted.endswith((".yaml", ".yml")):
+        return Path(wanted).resolve() == Path(recorded).resolve()
+    return wanted == Path(recorded).stem
 
 
 def train_distill(
@@ -44,7 +59,7 @@ def train_distill(
     for f in files:
         arrays, attrs = load_specialist_data(f)
         name = str(attrs["embodiment"])
-        if left := {name, Path(name).stem} & set(cfg.exclude):
+        if left := {e for e in cfg.exclude if _same_robot(e, name)}:
             left_out |= left
             continue
         keep = arrays["success"] if cfg.data == "good" else np.ones(len(arrays["action"]), bool)
@@ -101,6 +116,8 @@ def train_distill(
         "base": bases.pop(),
         "rows": int(len(p_hat)),
     }
+    if cfg.embedding == "physical":
+        meta["physical_norm"] = FEATURE_NORM
     out_dir.mkdir(parents=True, exist_ok=True)
     save_yaml({"distill": cfg, "data": str(data_dir)}, out_dir / "config.yaml")
     save_checkpoint(out_dir, cfg.steps, model, opt, meta)
