@@ -139,6 +139,7 @@ def _untrained_runs(out_dir: Path) -> dict[str, str]:
     from compass.models.generalist import Generalist
     from compass.models.world_model import BaseNavigator
     from compass.policies.runs import save_checkpoint
+    from compass.sim.bodies import FEATURE_NORM
     from compass.train.config import DistillCfg, ILCfg
 
     torch.manual_seed(0)
@@ -151,7 +152,13 @@ def _untrained_runs(out_dir: Path) -> dict[str, str]:
     gen = Generalist(GeneralistCfg(input_dim=input_dim, embedding=dcfg.embedding, hidden=dcfg.hidden))
     gen_dir = out_dir / "gen_run"
     trained = ["carter", "h1", "g1", "spot"]
-    meta = {"kind": "generalist", "config": to_dict(dcfg), "trained": trained, "input_dim": input_dim}
+    meta = {
+        "kind": "generalist",
+        "config": to_dict(dcfg),
+        "trained": trained,
+        "input_dim": input_dim,
+        "physical_norm": FEATURE_NORM,
+    }
     save_checkpoint(gen_dir, 0, gen, None, {**meta, "base": str(base_dir.resolve())})
     return {"base": str(base_dir), "generalist": str(gen_dir)}
 
