@@ -231,6 +231,18 @@ def test_force_redoes_that_stage_only(run_copy):
     assert others(after) == others(before)
 
 
+def test_force_on_an_evaluation_stage_evaluates_again_to_the_same_numbers(run_copy):
+    root = run_copy / "quick"
+    results = sorted((root / "results").glob("specialist_*")) + sorted(
+        (root / "results" / "straight").glob("specialist_*")
+    )
+    before = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in results}
+    code, out, _ = _pipeline(run_copy, "--force", "eval_specialists", *WORKERS)  # as the run did
+    assert code == 0 and "eval_specialists: running" in out and "record: done, skipping" in out
+    for p, (mtime, data) in before.items():
+        assert p.stat().st_mtime_ns != mtime and p.read_bytes() == data, p  # rewritten, same bytes
+
+
 def test_compass_benchmark_reuses_the_evaluated_cells_and_writes_the_report_elsewhere(run_copy):
     root, report = run_copy / "quick", run_copy / "report"
     code, out, _ = _main(["benchmark", "--preset", "quick", "--runs", str(root), "--out", str(report)])

@@ -261,16 +261,22 @@ def _videos_done(cfg: PipelineCfg, root: Path) -> bool:
     return all(video_path(root, m, e).is_file() for m, e in cfg.videos)
 
 
+def _results_of(root: Path, prefix: str) -> list[Path]:
+    """An evaluation stage's outputs: its JSON and per-trial CSV files of both tasks."""
+    folders = (root / "results", root / "results" / "straight")
+    return [p for d in folders for p in sorted(d.glob(f"{prefix}*")) if p.suffix in (".json", ".csv")]
+
+
 MAIN_STAGES = (
     Stage("demos", _run_demos, _demos_done, lambda r: [r / "demos.h5", r / "demos"]),
     Stage("il", _run_il, _il_done, lambda r: [r / "il"]),
-    Stage("eval_base", _run_eval_base, _eval_base_done, lambda r: list((r / "results").glob("base_*.json"))),
+    Stage("eval_base", _run_eval_base, _eval_base_done, lambda r: _results_of(r, "base_")),
     Stage("rl", _run_rl, _rl_done, lambda r: [r / "rl"]),
     Stage(
         "eval_specialists",
         _run_eval_specialists,
         _eval_specialists_done,
-        lambda r: list((r / "results").glob("specialist_*.json")),
+        lambda r: _results_of(r, "specialist_"),
     ),
     Stage("record", _run_record, _record_done, lambda r: [r / "data"]),
     Stage("distill", _run_distill, _distill_done, lambda r: [r / f"generalist_{k}" for k in EMBEDDINGS]),
@@ -278,7 +284,7 @@ MAIN_STAGES = (
         "eval_generalist",
         _run_eval_generalist,
         _eval_generalist_done,
-        lambda r: list((r / "results").glob("generalist-*.json")),
+        lambda r: _results_of(r, "generalist-"),
     ),
     Stage("videos", _run_videos, _videos_done, lambda r: [r / "benchmark" / "videos"]),
 )
