@@ -62,7 +62,7 @@ def cmd_sim_bodies(args: argparse.Namespace) -> int:
     from compass.sim.bodies import physical_features, sample_bodies, save_body
     from compass.sim.embodiments import get_embodiment
 
-    exclude = [get_embodiment(e.strip()) for e in args.exclude.split(",") if e.strip()]
+    exclude = [get_embodiment(e) for e in args.exclude]
     bodies = sample_bodies(args.n, args.seed, args.kinds, exclude=exclude, min_distance=args.min_distance)
     for body in bodies:
         path = save_body(body, args.out)
@@ -258,9 +258,8 @@ def cmd_distill(args: argparse.Namespace) -> int:
     from compass.train.config import DistillCfg
     from compass.train.distill import train_distill
 
-    exclude = tuple(e.strip() for e in args.exclude.split(",") if e.strip())
     cfg = DistillCfg(
-        embedding=args.embedding, loss=args.loss, data=args.episodes, steps=args.steps, exclude=exclude
+        embedding=args.embedding, loss=args.loss, data=args.episodes, steps=args.steps, exclude=args.exclude
     )
     run = train_distill(args.data, args.out, cfg)
     print(f"trained generalist in {run}")

@@ -124,11 +124,16 @@ def _out_file(*suffixes: str) -> Callable[[str], Path]:
     return parse
 
 
+def _comma_list(text: str) -> tuple[str, ...]:
+    """An argparse type: a comma list of names (blanks dropped)."""
+    return tuple(t.strip() for t in text.split(",") if t.strip())
+
+
 def _choices(known: tuple[str, ...]) -> Callable[[str], tuple[str, ...]]:
     """An argparse type: a comma list of names from ``known``."""
 
     def parse(text: str) -> tuple[str, ...]:
-        names = tuple(t.strip() for t in text.split(",") if t.strip())
+        names = _comma_list(text)
         bad = [n for n in names if n not in known]
         if bad or not names:
             raise argparse.ArgumentTypeError(f"expected a comma list of {', '.join(known)}, got '{text}'")
@@ -197,7 +202,10 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"comma list of kinds (default: {','.join(KINDS)})",
     )
     bodies.add_argument(
-        "--exclude", default="", help="comma list of robots (names or YAML) no body may come near"
+        "--exclude",
+        type=_comma_list,
+        default=(),
+        help="comma list of robots (names or YAML) no body may come near",
     )
     bodies.add_argument(
         "--min-distance", type=float, default=0.3, help="smallest feature distance to an --exclude robot"
@@ -312,7 +320,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     dis.add_argument("--steps", type=_count(1), default=4000)
     dis.add_argument(
-        "--exclude", default="", help="comma list of robots whose datasets are left out (leave-one-out)"
+        "--exclude",
+        type=_comma_list,
+        default=(),
+        help="comma list of robots whose datasets are left out (leave-one-out)",
     )
     dis.set_defaults(handler=handlers.cmd_distill)
 
