@@ -200,7 +200,7 @@ def test_a_rerun_skips_every_stage_and_changes_no_file(run_copy):
     root = run_copy / "quick"
     before = _hashes(root)
     code, out, _ = _pipeline(run_copy)
-    assert code == 0 and out.count("done, skipping") == 10 and "running" not in out
+    assert code == 0 and out.count("done, skipping") == 11 and "running" not in out
     after = _hashes(root)
     plots = {f for f in before if f.endswith(".png") and f.startswith("benchmark/")}  # redrawn
     assert {f: h for f, h in after.items() if f not in plots} == {
@@ -258,7 +258,7 @@ def test_compass_benchmark_reuses_the_evaluated_cells_and_writes_the_report_else
 def test_the_ablations_stage_trains_and_evaluates_each_variant(run_copy):
     root = run_copy / "quick"
     code, out, _ = _pipeline(run_copy, "--ablations", *WORKERS)
-    assert code == 0 and "ablations: running" in out and out.count("done, skipping") == 9
+    assert code == 0 and "ablations: running" in out and out.count("done, skipping") == 10
     results = root / "ablations" / "results"
     for name in [f"rl-{v}_h1" for v in CFG.rl_ablations] + [f"gen-{v}_h1" for v in CFG.distill_ablations]:
         cells = json.loads((results / f"{name}.json").read_text())["results"]
@@ -275,3 +275,40 @@ def test_the_ablations_stage_trains_and_evaluates_each_variant(run_copy):
         assert label in table
     meta = read_meta(latest_checkpoint(root / "ablations" / "rl_warehouse_only"))
     assert meta["config"]["scene"] == "warehouse_mix" and meta["step"] == CFG.rl.iterations
+
+
+def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_copy):
+    from compass.sim.bodies import body_distance
+    from compass.sim.embodiments import get_embodiment, load_embodiment
+
+    root, zs = run_copy / "quick", CFG.zero_shot_cfg
+    code, out, _ = _pipeline(run_copy, "--zero-shot", *WORKERS)
+    assert code == 0 and "zero_shot: running" in out and out.count("done, skipping") == 10
+    z = root / "zero_shot"
+    bodies = sorted((z / "bodies").glob("*.yaml"))
+    assert len(bodies) == max(zs.bodies)
+    shipped = [get_embodiment(n) for n in ("carter", "h1", "g1", "spot", "digit")]
+    for path in bodies:  # no near twin of a shipped robot; each trained on its own body
+        body = load_embodiment(path)
+        assert min(body_distance(body, e) for e in shipped) >= zs.min_distance
+        meta = read_meta(latest_checkpoint(z / "rl" / path.stem))
+        assert meta["config"]["embodiment"] == str(path.resolve()) and meta["step"] == zs.iterations
+    trained = {p.name: read_meta(latest_checkpoint(p))["trained"] for p in sorted((z / "gen").iterdir())}
+    n = max(zs.bodies)
+    body_paths = [str(p.resolve()) for p in bodies]
+    for kind in ("physical", "onehot"):
+        assert trained[f"h1_n{n}_{kind}"] == body_paths  # h1's data left out, the bodies' in
+        assert trained[f"digit_n{n}_{kind}"] == ["h1", *body_paths]
+        assert trained[f"digit_n0_{kind}"] == ["h1"]
+        assert f"h1_n0_{kind}" not in trained  # without h1 nothing is left to distil
+    for name in trained:
+        robot, count, kind = name.split("_")
+        report = json.loads((z / "results" / f"{kind}-{count}_{robot}.json").read_text())
+        assert report["embodiment"] == robot and [r["scene"] for r in report["results"]] == list(
+            CFG.eval.scenes
+        )
+        assert all(r["trials"] == zs.trials for r in report["results"])
+    table = (z / "table.md").read_text()
+    assert "| h1 | " in table and "| digit | " in table and (z / "curve.png").stat().st_size > 0
+    code, out, _ = _pipeline(run_copy, "--zero-shot")
+    assert code == 0 and "zero_shot: done, skipping" in out and "running" not in out

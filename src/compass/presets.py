@@ -13,6 +13,36 @@ from compass.train.config import DistillCfg, ILCfg, ResidualPPOCfg
 
 
 @dataclass(frozen=True)
+class ZeroShotCfg:
+    """The opt-in zero-shot stage (``compass pipeline --zero-shot``, ``pipeline/zero_shot.py``).
+
+    Random bodies (``compass.sim.bodies``) each get a residual specialist and a recorded
+    dataset; for every robot of ``PipelineCfg.rl_embodiments`` and digit, and every count of
+    ``bodies``, a generalist is distilled without that robot (the shipped robots' datasets
+    but its own, plus the first ``n`` bodies') and evaluated on it.
+    """
+
+    bodies: tuple[int, ...] = (0, 4, 8, 16)
+    """Body counts of the scaling curve; the largest is how many bodies are sampled and trained."""
+    kinds: tuple[str, ...] = ("wheeled", "humanoid", "quadruped")
+    seed: int = 0
+    min_distance: float = 0.3
+    """No body is drawn within this ``body_distance`` of a shipped robot (no near twin of a left-out one)."""
+    iterations: int | None = 30
+    """PPO iterations per body's specialist (None: ``PipelineCfg.rl.iterations``)."""
+    trials: int = 32
+    """Trials per family in each left-out robot's evaluation."""
+
+    def __post_init__(self) -> None:
+        if not self.bodies or min(self.bodies) < 0:
+            raise ConfigError(f"zero_shot.bodies: need counts >= 0, got {list(self.bodies)}")
+        if self.iterations is not None and self.iterations < 1:
+            raise ConfigError(f"zero_shot.iterations: need >= 1, got {self.iterations}")
+        if self.trials < 1:
+            raise ConfigError(f"zero_shot.trials: need >= 1, got {self.trials}")
+
+
+@dataclass(frozen=True)
 class PipelineCfg:
     """Every stage's config for one preset."""
 
@@ -40,6 +70,9 @@ class PipelineCfg:
     """Which Table 2 switches the ablations stage trains (see ``RL_ABLATIONS``)."""
     distill_ablations: tuple[str, ...] = ("mse", "good")
     """Which Table 3 switches it distils (see ``DISTILL_ABLATIONS``)."""
+    zero_shot: bool = False
+    """Also run the leave-one-out generalists on random bodies (``compass pipeline --zero-shot``)."""
+    zero_shot_cfg: ZeroShotCfg = field(default_factory=ZeroShotCfg)
 
     @property
     def camera(self) -> CameraCfg:
@@ -72,6 +105,7 @@ PRESETS: dict[str, PipelineCfg] = {
         record_specialists=SpecialistRecordCfg(episodes=4, num_envs=4, pool_size=2),
         distill=DistillCfg(steps=50, batch_size=64),
         distill_ablations=("mse",),  # its 40-step base never reaches a goal: no data for "good"
+        zero_shot_cfg=ZeroShotCfg(bodies=(0, 1), iterations=1, trials=2),
     ),
     "standard": PipelineCfg(
         name="standard",

@@ -45,8 +45,7 @@ def test_physical_embedding_of_a_yaml_robot(tmp_path):
     # different robots get different embeddings, similar robots similar ones
     h1, digit, carter = (physical_embedding(get_embodiment(n)) for n in ("h1", "digit", "carter"))
     assert torch.linalg.norm(h1 - digit) < torch.linalg.norm(h1 - carter)
-    trained = [get_embodiment(n) for n in ("carter", "h1", "g1", "spot")]
-    assert nearest_trained(get_embodiment("digit"), trained) in ("h1", "g1")
+    assert nearest_trained(get_embodiment("digit"), ["carter", "h1", "g1", "spot"]) in ("h1", "g1")
     one = onehot_embedding("digit", ["carter", "h1"], nearest="h1")
     assert one.shape == (ONEHOT_DIM,) and one.tolist()[:2] == [0.0, 1.0]
     with pytest.raises(ValueError, match="not trained on"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 import torch
@@ -13,6 +14,7 @@ from compass.eval.evaluate import evaluate_scene
 from compass.models.generalist import onehot_embedding, physical_embedding
 from compass.policies.closed_loop import GeneralistPolicy, policy_factory
 from compass.policies.loading import load_generalist
+from compass.sim.bodies import body_distance
 from compass.sim.embodiments import get_embodiment
 from compass.train.config import DistillCfg
 from compass.train.distill import train_distill
@@ -151,3 +153,80 @@ def test_a_generalist_of_another_embedding_normalisation_is_refused(tiny_general
     load_generalist(tiny_generalist_run)  # the original still loads
     with pytest.raises(CheckpointError, match="distil it again"):
         load_generalist(old)
+
+
+def test_a_onehot_generalist_on_more_than_eight_bodies_gets_a_slot_each(tiny_specialist_data, tmp_path):
+    import shutil
+
+    import h5py
+
+    from compass.policies.loading import embedding_for
+    from compass.sim.bodies import sample_bodies, save_body
+
+    bodies = sample_bodies(10, seed=3)
+    files, paths = [], []
+    for body in bodies[:9]:  # the tenth is never trained on
+        paths.append(path := save_body(body, tmp_path / "bodies"))
+        files.append(tmp_path / "data" / f"{body.name}.h5")
+        files[-1].parent.mkdir(exist_ok=True)
+        shutil.copy(tiny_specialist_data / "h1.h5", files[-1])
+        with h5py.File(files[-1], "r+") as f:
+            f.attrs["embodiment"] = str(path)
+    cfg = dataclasses.replace(TINY_DISTILL, steps=5, embedding="onehot")
+    out = train_distill(files, tmp_path / "gen", cfg, show_progress=False)  # a list of files
+    g = load_generalist(out)
+    assert sorted(g.trained) == sorted(map(str, paths)) and g.model.cfg.embedding_dim == 9
+    slots = set()
+    for body, path in zip(bodies[:9], paths, strict=True):
+        e = embedding_for(body, "onehot", g.trained)
+        assert e.shape == (9,) and float(e.sum()) == 1.0 and int(e.argmax()) == g.trained.index(str(path))
+        slots.add(int(e.argmax()))
+    assert slots == set(range(9))  # a slot each
+    unseen = embedding_for(bodies[9], "onehot", g.trained)
+    nearest = min(range(9), key=lambda k: body_distance(bodies[9], bodies[k]))
+    assert int(unseen.argmax()) == g.trained.index(str(paths[nearest]))
+    with torch.no_grad():
+        mean, _ = g.model(torch.zeros(2, g.model.cfg.input_dim), unseen)
+    assert mean.shape == (2, 3)
+    with pytest.raises(ConfigError, match="no such specialist dataset"):
+        train_distill([tmp_path / "missing.h5"], tmp_path / "x", cfg, show_progress=False)
+
+
+def test_specialists_of_one_base_copied_elsewhere_distil_and_of_two_bases_are_refused(
+    tiny_specialist_run, tiny_specialist_data, tmp_path
+):
+    import json
+    import shutil
+
+    import h5py
+    from safetensors.torch import load_file, save_file
+
+    from compass.policies.runs import latest_checkpoint, read_meta
+
+    base = Path(read_meta(latest_checkpoint(tiny_specialist_run))["base"])
+
+    def specialist_on(base_copy: Path, name: str) -> None:
+        """h1's dataset again, recorded "on g1" by a copy of the specialist whose base is ``base_copy``."""
+        shutil.copytree(base, base_copy)
+        run = tmp_path / f"rl_{name}"
+        shutil.copytree(tiny_specialist_run, run, symlinks=True)
+        meta_file = latest_checkpoint(run) / "meta.json"
+        meta = json.loads(meta_file.read_text())
+        meta_file.write_text(json.dumps({**meta, "base": str(base_copy)}))
+        shutil.copy(tiny_specialist_data / "h1.h5", tmp_path / name / "g1.h5")
+        with h5py.File(tmp_path / name / "g1.h5", "r+") as f:
+            f.attrs["embodiment"], f.attrs["specialist"] = "g1", str(run)
+
+    cfg = dataclasses.replace(TINY_DISTILL, steps=5)
+    for name in ("same", "other"):
+        (tmp_path / name).mkdir()
+        shutil.copy(tiny_specialist_data / "h1.h5", tmp_path / name / "h1.h5")
+    specialist_on(tmp_path / "base_copy" / base.name, "same")  # the same weights, another folder
+    out = train_distill(tmp_path / "same", tmp_path / "gen", cfg, show_progress=False)
+    assert read_meta(latest_checkpoint(out))["trained"] == ["h1", "g1"]
+    other = tmp_path / "base_other" / base.name
+    specialist_on(other, "other")
+    weights = load_file(other / "model.safetensors")
+    save_file({k: v + 1 for k, v in weights.items()}, other / "model.safetensors")  # other weights
+    with pytest.raises(ConfigError, match="different base policies"):
+        train_distill(tmp_path / "other", tmp_path / "gen2", cfg, show_progress=False)

@@ -129,6 +129,8 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     cfg = get_preset(args.preset)
     if args.ablations:
         cfg = dataclasses.replace(cfg, ablations=True)
+    if args.zero_shot:
+        cfg = dataclasses.replace(cfg, zero_shot=True)
     root = Path(args.root) / cfg.name if args.root else Path("runs") / cfg.name
     try:
         run_pipeline(cfg, root, force=args.force, workers=workers_of(args))

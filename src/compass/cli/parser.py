@@ -222,6 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also run the paper's Table 2-3 ablations (standard: 28 min on 2 cores)",
     )
+    pipeline.add_argument(
+        "--zero-shot",
+        action="store_true",
+        help="also train random bodies and evaluate leave-one-out generalists on robots they never saw",
+    )
     _add_worker_flags(pipeline)
 
     bench = commands.add_parser(

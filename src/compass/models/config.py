@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 ONEHOT_DIM = 8
-"""Size of the one-hot embedding (room for up to 8 trained robots, as the authors)."""
+"""Smallest size of the one-hot embedding (room for 8 trained robots, as the authors); a
+generalist trained on more robots gets one slot per robot (``onehot_size``)."""
 
 PHYSICAL_DIM = 16
 """Size of the physical embedding."""
@@ -52,8 +53,15 @@ class GeneralistCfg:
     embedding: str = "physical"
     hidden: tuple[int, ...] = (512, 256, 128)
     init_std: float = 0.1
+    trained: int = 0
+    """How many robots it is trained on (sizes the one-hot embedding)."""
 
     @property
     def embedding_dim(self) -> int:
         """Size of e."""
-        return PHYSICAL_DIM if self.embedding == "physical" else ONEHOT_DIM
+        return PHYSICAL_DIM if self.embedding == "physical" else onehot_size(self.trained)
+
+
+def onehot_size(trained: int) -> int:
+    """Slots of the one-hot embedding for ``trained`` robots: 8, or one per robot beyond 8."""
+    return max(ONEHOT_DIM, trained)

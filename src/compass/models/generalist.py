@@ -15,9 +15,9 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from compass.models.config import ONEHOT_DIM, PHYSICAL_DIM, GeneralistCfg
+from compass.models.config import PHYSICAL_DIM, GeneralistCfg, onehot_size
 from compass.sim.bodies import body_distance, physical_features
-from compass.sim.embodiments import Embodiment
+from compass.sim.embodiments import Embodiment, get_embodiment
 
 
 def physical_embedding(emb: Embodiment) -> torch.Tensor:
@@ -32,19 +32,19 @@ def physical_embedding(emb: Embodiment) -> torch.Tensor:
 
 
 def onehot_embedding(name: str, trained: Sequence[str], nearest: str | None = None) -> torch.Tensor:
-    """(8,) one-hot of ``name`` among ``trained``; an unseen robot uses ``nearest``'s slot."""
+    """One-hot of ``name`` among ``trained`` (``onehot_size`` slots); an unseen robot uses ``nearest``'s slot."""
     key = name if name in trained else nearest
     if key is None or key not in trained:
         raise ValueError(f"one-hot embedding: '{name}' was not trained on; give the nearest trained robot")
-    out = torch.zeros(ONEHOT_DIM)
+    out = torch.zeros(onehot_size(len(trained)))
     out[list(trained).index(key)] = 1.0
     return out
 
 
-def nearest_trained(emb: Embodiment, trained: Sequence[Embodiment]) -> str:
-    """The trained robot whose physical embedding is closest to ``emb``'s (``body_distance``)."""
-    dists = [body_distance(emb, t) for t in trained]
-    return trained[dists.index(min(dists))].name
+def nearest_trained(emb: Embodiment, trained: Sequence[str]) -> str:
+    """The entry of ``trained`` (a robot name or YAML path) closest to ``emb`` (``body_distance``)."""
+    dists = [body_distance(emb, get_embodiment(t)) for t in trained]
+    return trained[dists.index(min(dists))]
 
 
 class Generalist(nn.Module):

@@ -12,9 +12,10 @@ from compass.eval.benchmark import write_benchmark, write_summary
 from compass.jobs import Workers, resolve
 from compass.pipeline.ablations import ABLATIONS
 from compass.pipeline.stages import MAIN_STAGES, video_path
+from compass.pipeline.zero_shot import ZERO_SHOT
 from compass.presets import PipelineCfg
 
-STAGES = (*MAIN_STAGES, ABLATIONS)
+STAGES = (*MAIN_STAGES, ABLATIONS, ZERO_SHOT)
 """The pipeline's stages in the order they run."""
 
 

@@ -28,7 +28,7 @@ from compass.models.residual import ResidualActor
 from compass.models.world_model import BaseNavigator
 from compass.policies.runs import CheckpointError, load_checkpoint, load_weights, resolve_checkpoint
 from compass.sim.bodies import FEATURE_NORM
-from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.sim.embodiments import Embodiment
 from compass.sim.simcfg import CameraCfg
 
 KINDS = ("base", "residual", "generalist")
@@ -124,18 +124,24 @@ def _generalist(ckpt: Path, meta: dict[str, Any]) -> LoadedGeneralist:
             f"{ckpt}: trained on physical embeddings normalised as {meta.get('physical_norm', 'before body ranges')!r}, "
             f"not {FEATURE_NORM!r}; distil it again (`compass distill`; in a pipeline run `--force distill`, then `--force eval_generalist`)"
         )
+    trained = list(meta["trained"])
     model = Generalist(
-        GeneralistCfg(input_dim=int(meta["input_dim"]), embedding=spec.embedding, hidden=spec.hidden)
+        GeneralistCfg(
+            input_dim=int(meta["input_dim"]),
+            embedding=spec.embedding,
+            hidden=spec.hidden,
+            trained=len(trained),
+        )
     )
     load_checkpoint(ckpt, model)
-    return LoadedGeneralist(model.eval(), spec, list(meta["trained"]), str(meta["base"]))
+    return LoadedGeneralist(model.eval(), spec, trained, str(meta["base"]))
 
 
 def embedding_for(emb: Embodiment, kind: str, trained: list[str]) -> torch.Tensor:
     """The embedding of a robot given the trained robots (an unseen one: nearest one-hot slot)."""
     if kind == "physical":
         return physical_embedding(emb)
-    nearest = nearest_trained(emb, [get_embodiment(t) for t in trained])
+    nearest = nearest_trained(emb, trained)
     return onehot_embedding(emb.name, trained, nearest=nearest)
 
 

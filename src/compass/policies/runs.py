@@ -12,6 +12,7 @@ No pickle is ever loaded: optimizer state is flattened into tensors plus JSON.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 from collections.abc import Iterator
@@ -118,6 +119,11 @@ def resolve_checkpoint(
     if kind is not None and meta.get("kind") != kind:
         raise CheckpointError(f"{ckpt}: not a {kind} checkpoint (kind {meta.get('kind')!r})")
     return ckpt, meta
+
+
+def weights_digest(ckpt: str | Path) -> str:
+    """sha256 of a checkpoint's model weights: the same model wherever its run folder was copied."""
+    return hashlib.sha256((Path(ckpt) / "model.safetensors").read_bytes()).hexdigest()
 
 
 def read_meta(ckpt: str | Path) -> dict[str, Any]:

@@ -167,7 +167,7 @@ def build_step(policy_dir: str | Path, embodiment: str | Path | None) -> tuple[B
         vector = embedding_for(emb, gen.cfg.embedding, gen.trained)
         info = {"embedding": [float(v) for v in vector], "trained": gen.trained}
         if gen.cfg.embedding == "onehot" and emb.name not in gen.trained:
-            info["onehot_slot"] = nearest_trained(emb, [get_embodiment(t) for t in gen.trained])
+            info["onehot_slot"] = nearest_trained(emb, gen.trained)
     else:
         step = BaseStep(loaded.base)
         emb = emb or get_embodiment("carter")

@@ -6,6 +6,7 @@ the mean (the ablation); data from all episodes or successful ones only (the oth
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -19,11 +20,7 @@ from compass.models.generalist import (
     gaussian_kl,
 )
 from compass.policies.loading import embedding_for
-from compass.policies.runs import (
-    latest_checkpoint,
-    read_meta,
-    save_checkpoint,
-)
+from compass.policies.runs import latest_checkpoint, read_meta, save_checkpoint, weights_digest
 from compass.progress import progress_bar
 from compass.sim.bodies import FEATURE_NORM
 from compass.sim.embodiments import get_embodiment
@@ -46,16 +43,39 @@ def _same_robot(wanted: str, recorded: str) -> bool:
     return wanted == Path(recorded).stem
 
 
-def train_distill(
-    data_dir: str | Path, out_dir: str | Path, cfg: DistillCfg, show_progress: bool = True
-) -> Path:
-    """Train a generalist on every ``*.h5`` specialist dataset in ``data_dir`` (but ``cfg.exclude``'s)."""
-    data_dir, out_dir = Path(data_dir), Path(out_dir)
-    files = sorted(data_dir.glob("*.h5"))
+def dataset_files(data: str | Path | Sequence[str | Path]) -> list[Path]:
+    """The specialist datasets of ``data``: a folder's ``*.h5`` files, or the files listed."""
+    if isinstance(data, (str, Path)):
+        folder = Path(data)
+        files = sorted(folder.glob("*.h5"))
+        if not files:
+            raise ConfigError(f"{folder}: no specialist datasets (*.h5); record them with `compass record`")
+        return files
+    files = [Path(f) for f in data]
     if not files:
-        raise ConfigError(f"{data_dir}: no specialist datasets (*.h5); record them with `compass record`")
+        raise ConfigError("distill: no specialist datasets given")
+    for f in files:
+        if not f.is_file():
+            raise ConfigError(f"{f}: no such specialist dataset; record it with `compass record`")
+    return files
+
+
+def train_distill(
+    data: str | Path | Sequence[str | Path],
+    out_dir: str | Path,
+    cfg: DistillCfg,
+    show_progress: bool = True,
+) -> Path:
+    """Train a generalist on the specialist datasets of ``data`` (but ``cfg.exclude``'s robots).
+
+    ``data``: a folder (its ``*.h5`` files) or a list of dataset files.
+    """
+    out_dir = Path(out_dir)
+    files = dataset_files(data)
+    where = str(data) if isinstance(data, (str, Path)) else f"the {len(files)} datasets given"
     torch.manual_seed(cfg.seed)
-    parts, names, bases, left_out = [], [], set(), set()
+    parts, names, left_out = [], [], set()
+    bases: dict[str, str] = {}  # weights digest -> the first path recorded for it
     for f in files:
         arrays, attrs = load_specialist_data(f)
         name = str(attrs["embodiment"])
@@ -65,14 +85,17 @@ def train_distill(
         keep = arrays["success"] if cfg.data == "good" else np.ones(len(arrays["action"]), bool)
         parts.append((name, {k: torch.from_numpy(v[keep]) for k, v in arrays.items()}))
         names.append(name)
-        bases.add(str(read_meta(latest_checkpoint(attrs["specialist"]) or attrs["specialist"])["base"]))
+        base = str(read_meta(latest_checkpoint(attrs["specialist"]) or attrs["specialist"])["base"])
+        bases.setdefault(weights_digest(base) if Path(base).is_dir() else base, base)
     missing = sorted(set(cfg.exclude) - left_out)
     if missing:
-        raise ConfigError(f"exclude: no dataset of '{missing[0]}' in {data_dir} to leave out")
+        raise ConfigError(f"exclude: no dataset of '{missing[0]}' in {where} to leave out")
     if not parts:
-        raise ConfigError(f"{data_dir}: every dataset is excluded ({', '.join(cfg.exclude)})")
+        raise ConfigError(f"{where}: every dataset is excluded ({', '.join(cfg.exclude)})")
     if len(bases) != 1:
-        raise ConfigError(f"{data_dir}: specialists were trained on different base policies: {sorted(bases)}")
+        raise ConfigError(
+            f"{where}: specialists were trained on different base policies: {sorted(bases.values())}"
+        )
     trained = [n for n in CANONICAL_ORDER if n in names] + sorted(
         n for n in names if n not in CANONICAL_ORDER
     )
@@ -86,8 +109,12 @@ def train_distill(
         ]
     )
     if len(p_hat) == 0:
-        raise ConfigError(f"{data_dir}: no rows left after the '{cfg.data}' filter")
-    model = Generalist(GeneralistCfg(input_dim=p_hat.shape[1], embedding=cfg.embedding, hidden=cfg.hidden))
+        raise ConfigError(f"{where}: no rows left after the '{cfg.data}' filter")
+    model = Generalist(
+        GeneralistCfg(
+            input_dim=p_hat.shape[1], embedding=cfg.embedding, hidden=cfg.hidden, trained=len(trained)
+        )
+    )
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, cfg.steps // 4), gamma=0.5)
     g = torch.Generator().manual_seed(cfg.seed)
@@ -113,12 +140,13 @@ def train_distill(
         "config": to_dict(cfg),
         "trained": trained,
         "input_dim": int(p_hat.shape[1]),
-        "base": bases.pop(),
+        "base": next(iter(bases.values())),
         "rows": int(len(p_hat)),
     }
     if cfg.embedding == "physical":
         meta["physical_norm"] = FEATURE_NORM
     out_dir.mkdir(parents=True, exist_ok=True)
-    save_yaml({"distill": cfg, "data": str(data_dir)}, out_dir / "config.yaml")
+    data_cfg = str(data) if isinstance(data, (str, Path)) else [str(f) for f in files]
+    save_yaml({"distill": cfg, "data": data_cfg}, out_dir / "config.yaml")
     save_checkpoint(out_dir, cfg.steps, model, opt, meta)
     return out_dir

@@ -1,0 +1,169 @@
+"""The zero-shot report: left-out generalists beside each robot's base and own specialist.
+
+``write_zero_shot_report`` reads result files (``compass.eval.cells``) and writes
+``table.md`` (mean SR ± standard error per robot and body count, and the goals of the
+largest count), ``results.json`` (the same numbers) and ``curve.png`` (zero-shot SR against
+the number of random training bodies, physical vs one-hot embedding).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+KIND_LABELS = {"physical": "physical e", "onehot": "one-hot e (nearest slot)"}
+
+
+@dataclass(frozen=True)
+class ZeroShotRow:
+    """One left-out robot: its base's and own specialist's result files, and its generalists'."""
+
+    robot: str
+    base: Path
+    specialist: Path | None
+    """None for a robot no specialist is trained for (digit)."""
+    generalists: dict[tuple[str, int], Path] = field(default_factory=dict)
+    """(embedding, body count) -> result file."""
+
+
+@dataclass(frozen=True)
+class MeanSR:
+    """Mean SR over a result file's families and its standard error."""
+
+    sr: float
+    se: float
+
+    def __str__(self) -> str:
+        return f"{100 * self.sr:.1f} ± {100 * self.se:.1f}"
+
+
+def mean_sr_se(path: Path | None, scenes: list[str]) -> MeanSR | None:
+    """Mean SR over ``scenes`` and its standard error, sqrt(sum p(1-p)/n) / F (None if any is missing)."""
+    if path is None or not path.is_file():
+        return None
+    cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
+    if not all(s in cells for s in scenes):
+        return None
+    ps = [(cells[s]["sr"], cells[s]["trials"]) for s in scenes]
+    var = sum(p * (1 - p) / n for p, n in ps) / len(ps) ** 2
+    return MeanSR(sum(p for p, _ in ps) / len(ps), math.sqrt(var))
+
+
+def _cell(v: MeanSR | None) -> str:
+    return "–" if v is None else str(v)
+
+
+def _goal_lines(rows: list[ZeroShotRow], scenes: list[str], top: int) -> list[str]:
+    """Each robot's physical-e generalist on ``top`` bodies against the issue's goals."""
+    lines = [
+        "",
+        f"Goals, physical e on {top} bodies (difference SE: both SEs combined):",
+        "",
+        "| robot | zero-shot − base | ≥ base + 10 | zero-shot / specialist | ≥ 90 % | below base by > 1 SE |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        gen = mean_sr_se(row.generalists.get(("physical", top)), scenes)
+        base = mean_sr_se(row.base, scenes)
+        spec = mean_sr_se(row.specialist, scenes)
+        if gen is None or base is None:
+            lines.append(f"| {row.robot} | – | – | – | – | – |")
+            continue
+        diff = gen.sr - base.sr
+        se = math.hypot(gen.se, base.se)
+        ratio = "–" if spec is None or spec.sr == 0 else f"{gen.sr / spec.sr:.2f}"
+        ratio_ok = "–" if spec is None or spec.sr == 0 else ("met" if gen.sr >= 0.9 * spec.sr else "missed")
+        below = "yes" if diff < -se else "no"
+        ok = "met" if diff >= 0.10 else "missed"
+        lines.append(f"| {row.robot} | {100 * diff:+.1f} | {ok} | {ratio} | {ratio_ok} | {below} |")
+    both = [
+        (p, o)
+        for row in rows
+        if (p := mean_sr_se(row.generalists.get(("physical", top)), scenes)) is not None
+        and (o := mean_sr_se(row.generalists.get(("onehot", top)), scenes)) is not None
+    ]
+    if both:
+        gap = sum(p.sr - o.sr for p, o in both) / len(both)
+        ok = "met" if gap >= 0.05 else "missed"
+        lines += [
+            "",
+            f"Physical − one-hot e on {top} bodies, mean over {len(both)} robots: {100 * gap:+.1f} points (goal ≥ +5: {ok}).",
+        ]
+    return lines
+
+
+def write_zero_shot_report(
+    out_dir: Path, scenes: list[str], trials: int, counts: list[int], rows: list[ZeroShotRow]
+) -> Path:
+    """table.md, results.json and curve.png in ``out_dir``; returns the table's path."""
+    kinds = list(KIND_LABELS)
+    cols = [(k, n) for k in kinds for n in counts]
+    lines = [
+        f"### Zero-shot generalists on robots they never saw (mean SR % over {len(scenes)} families ± SE)",
+        "",
+        f"Each generalist: the shipped specialists' datasets without that robot's, plus the first n random "
+        f"bodies'; {trials} trials per family (base and specialist: the main evaluation's).",
+        "",
+        "| robot | base | own specialist | " + " | ".join(f"{KIND_LABELS[k]}, n={n}" for k, n in cols) + " |",
+        "|---|---|---|" + "---|" * len(cols),
+    ]
+    records: list[dict[str, Any]] = []
+    for row in rows:
+        base, spec = mean_sr_se(row.base, scenes), mean_sr_se(row.specialist, scenes)
+        gens = {c: mean_sr_se(row.generalists.get(c), scenes) for c in cols}
+        lines.append(
+            f"| {row.robot} | {_cell(base)} | {_cell(spec)} | "
+            + " | ".join(_cell(gens[c]) for c in cols)
+            + " |"
+        )
+        for model, v, n in [("base", base, None), ("specialist", spec, None)] + [
+            (f"generalist-{k}", gens[(k, c)], c) for k, c in cols
+        ]:
+            if v is not None:
+                records.append({"robot": row.robot, "model": model, "bodies": n, "mean_sr": v.sr, "se": v.se})
+    lines += _goal_lines(rows, scenes, max(counts))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = out_dir / "table.md"
+    table.write_text("\n".join(lines) + "\n")
+    (out_dir / "results.json").write_text(
+        json.dumps({"scenes": scenes, "trials": trials, "rows": records}, indent=2) + "\n"
+    )
+    _curve(out_dir / "curve.png", rows, scenes, counts)
+    return table
+
+
+def _curve(path: Path, rows: list[ZeroShotRow], scenes: list[str], counts: list[int]) -> None:
+    """Mean zero-shot SR over the left-out robots against the body count, one line per embedding."""
+    fig, ax = plt.subplots(figsize=(6.0, 3.8))
+    for kind, style in (("physical", "-o"), ("onehot", "--s")):
+        xs, ys = [], []
+        for n in counts:
+            vals = [v.sr for r in rows if (v := mean_sr_se(r.generalists.get((kind, n)), scenes)) is not None]
+            if vals:
+                xs.append(n)
+                ys.append(sum(vals) / len(vals))
+        ax.plot(xs, ys, style, label=f"generalist, {KIND_LABELS[kind]}")
+    for model, style in (("base", ":"), ("specialist", "-.")):
+        files = [r.base if model == "base" else r.specialist for r in rows]
+        vals = [v.sr for f in files if (v := mean_sr_se(f, scenes)) is not None]
+        if vals:
+            ax.axhline(
+                sum(vals) / len(vals), linestyle=style, color="gray", label=f"{model} (own robot), mean"
+            )
+    ax.set_xlabel("random bodies in training (beside the shipped robots left in)")
+    ax.set_ylabel("mean SR on the left-out robots")
+    ax.set_ylim(0, 1)
+    ax.set_xticks(counts)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,199 @@
+"""The zero-shot stage (``compass pipeline --zero-shot``): generalists on robots they never saw.
+
+Random bodies (``compass.sim.bodies``, none within ``ZeroShotCfg.min_distance`` of a shipped
+robot) each get a residual specialist on the frozen base and a recorded dataset. Then, for
+each robot of ``PipelineCfg.rl_embodiments`` and for digit, and for each body count ``n`` of
+``ZeroShotCfg.bodies``, a generalist of each embedding is distilled from the shipped
+specialists' datasets without that robot's plus the first ``n`` bodies' datasets, and
+evaluated on the robot it never saw. ``zero_shot/table.md`` sets each beside the robot's
+base and own specialist (the main stages' result files); ``zero_shot/curve.png`` plots
+zero-shot SR against ``n``. Outputs under ``<root>/zero_shot``: ``bodies/*.yaml``,
+``rl/<body>``, ``data/<body>.h5``, ``gen/<robot>_n<n>_<embedding>``, ``results/``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from compass.data.specialists import load_specialist_data, record_specialist
+from compass.eval.benchmark import result_file
+from compass.eval.cells import Cell, cell_done, evaluate_cells
+from compass.eval.zero_shot import ZeroShotRow, write_zero_shot_report
+from compass.jobs import Job, Workers, run_jobs
+from compass.pipeline.stages import EMBEDDINGS, Stage, distill_job, eval_path
+from compass.policies.runs import latest_checkpoint, read_meta
+from compass.presets import PipelineCfg
+from compass.sim.bodies import sample_bodies, save_body
+from compass.sim.embodiments import get_embodiment
+from compass.train.residual_rl import train_residual
+
+SHIPPED = ("carter", "h1", "g1", "spot", "digit")
+"""The shipped robots: no random body is drawn near any of them."""
+UNTRAINED = "digit"
+"""The shipped robot no specialist is trained for; its zero-shot generalists leave nothing out."""
+
+
+def _dir(root: Path) -> Path:
+    return root / "zero_shot"
+
+
+def body_files(cfg: PipelineCfg, root: Path) -> list[Path]:
+    """The random bodies' YAML files, written on first use (absolute paths: runs record them)."""
+    zs = cfg.zero_shot_cfg
+    folder = (_dir(root) / "bodies").resolve()
+    bodies = sample_bodies(
+        max(zs.bodies),
+        seed=zs.seed,
+        kinds=zs.kinds,
+        exclude=[get_embodiment(n) for n in SHIPPED],
+        min_distance=zs.min_distance,
+    )
+    paths = []
+    for body in bodies:
+        path = folder / f"{body.name}.yaml"
+        if not path.is_file():
+            folder.mkdir(parents=True, exist_ok=True)
+            save_body(body, folder)
+        paths.append(path)
+    return paths
+
+
+def left_out_robots(cfg: PipelineCfg) -> list[str]:
+    """The robots a generalist is evaluated on without having seen them."""
+    return [*cfg.rl_embodiments, UNTRAINED]
+
+
+def _gen_dir(root: Path, robot: str, n: int, kind: str) -> Path:
+    return _dir(root) / "gen" / f"{robot}_n{n}_{kind}"
+
+
+def _result(root: Path, robot: str, n: int, kind: str) -> Path:
+    return result_file(_dir(root) / "results", f"{kind}-n{n}", robot)
+
+
+def _has_data(cfg: PipelineCfg, robot: str, n: int) -> bool:
+    """Whether leaving ``robot`` out leaves any dataset (shipped robots' or bodies')."""
+    return n > 0 or any(e != robot for e in cfg.rl_embodiments)
+
+
+def _cells(cfg: PipelineCfg, root: Path) -> list[Cell]:
+    scenes = tuple(cfg.eval.scenes)
+    trials = cfg.zero_shot_cfg.trials
+    return [
+        Cell(_gen_dir(root, robot, n, kind), robot, _result(root, robot, n, kind), scenes, trials=trials)
+        for robot in left_out_robots(cfg)
+        for n in cfg.zero_shot_cfg.bodies
+        if _has_data(cfg, robot, n)
+        for kind in EMBEDDINGS
+    ]
+
+
+def _trained(run: Path, iterations: int) -> bool:
+    ckpt = latest_checkpoint(run)
+    return ckpt is not None and int(read_meta(ckpt)["step"]) >= iterations
+
+
+def _recorded(path: Path, episodes: int) -> bool:
+    return path.is_file() and int(load_specialist_data(path)[1]["episodes"]) >= episodes
+
+
+class _Clock:
+    """Wall time of each part of the stage, printed and merged into ``zero_shot/timings.json``."""
+
+    def __init__(self, path: Path):
+        self.path, self.t0 = path, time.perf_counter()
+
+    def lap(self, part: str, count: int, what: str) -> None:
+        now = time.perf_counter()
+        seconds, self.t0 = now - self.t0, now
+        if count == 0:
+            return
+        print(f"zero_shot: {part}: {count} {what} in {seconds:.0f} s ({seconds / count:.1f} s each)")
+        old = json.loads(self.path.read_text()) if self.path.is_file() else {}
+        old[part] = {"jobs": count, "seconds": round(seconds, 1)}
+        self.path.write_text(json.dumps(old, indent=2) + "\n")
+
+
+def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    """Train the bodies' specialists, record them, distil and evaluate the left-out generalists."""
+    if not cfg.zero_shot:
+        return
+    zs, z = cfg.zero_shot_cfg, _dir(root)
+    bodies = body_files(cfg, root)
+    clock = _Clock(z / "timings.json")
+    rl = replace(cfg.rl, iterations=zs.iterations or cfg.rl.iterations)
+    jobs = [
+        Job(f"rl {b.stem}", train_residual, (root / "il", z / "rl" / b.stem, replace(rl, embodiment=str(b))))
+        for b in bodies
+        if not _trained(z / "rl" / b.stem, rl.iterations)
+    ]
+    run_jobs(jobs, workers, stage="zero_shot rl")
+    clock.lap("rl", len(jobs), "body specialists")
+    episodes = cfg.record_specialists.episodes
+    jobs = [
+        Job(f"record {b.stem}", record_specialist, (z / "rl" / b.stem, data, cfg.record_specialists))
+        for b in bodies
+        if not _recorded(data := z / "data" / f"{b.stem}.h5", episodes)
+    ]
+    run_jobs(jobs, workers, stage="zero_shot record")
+    clock.lap("record", len(jobs), "body datasets")
+    shipped = sorted((root / "data").glob("*.h5"))
+    jobs = []
+    for robot in left_out_robots(cfg):
+        for n in zs.bodies:
+            if not _has_data(cfg, robot, n):
+                print(f"zero_shot: no generalist without {robot} on {n} bodies (no dataset would be left)")
+                continue
+            files = shipped + [z / "data" / f"{b.stem}.h5" for b in bodies[:n]]
+            exclude = () if robot == UNTRAINED else (robot,)
+            for kind in EMBEDDINGS:
+                dcfg = replace(cfg.distill, embedding=kind, exclude=exclude)
+                jobs.append(
+                    Job(
+                        f"distill {robot} n{n} {kind}",
+                        distill_job,
+                        (files, _gen_dir(root, robot, n, kind), dcfg),
+                    )
+                )
+    run_jobs(jobs, workers, stage="zero_shot distill")
+    clock.lap("distill", len(jobs), "generalists")
+    cells = [c for c in _cells(cfg, root) if not cell_done(c.out, c.scenes)]
+    evaluate_cells(cells, cfg.eval, cfg.camera, workers, "zero_shot eval")
+    clock.lap("eval", len(cells), "left-out cells")
+    table = _write_report(cfg, root)
+    print(table.read_text())
+    print(f"zero-shot curve: {table.parent / 'curve.png'}")
+
+
+def _write_report(cfg: PipelineCfg, root: Path) -> Path:
+    rows = [
+        ZeroShotRow(
+            robot,
+            base=eval_path(root, "base", robot),
+            specialist=eval_path(root, "specialist", robot) if robot != UNTRAINED else None,
+            generalists={
+                (kind, n): _result(root, robot, n, kind)
+                for n in cfg.zero_shot_cfg.bodies
+                if _has_data(cfg, robot, n)
+                for kind in EMBEDDINGS
+            },
+        )
+        for robot in left_out_robots(cfg)
+    ]
+    return write_zero_shot_report(
+        _dir(root), list(cfg.eval.scenes), cfg.zero_shot_cfg.trials, list(cfg.zero_shot_cfg.bodies), rows
+    )
+
+
+def zero_shot_done(cfg: PipelineCfg, root: Path) -> bool:
+    """Whether every left-out cell is evaluated and the table written (or the stage is off)."""
+    if not cfg.zero_shot:
+        return True
+    return all(cell_done(c.out, c.scenes) for c in _cells(cfg, root)) and (_dir(root) / "table.md").is_file()
+
+
+ZERO_SHOT = Stage("zero_shot", run_zero_shot, zero_shot_done, lambda r: [_dir(r)])
+"""The opt-in zero-shot stage (``PipelineCfg.zero_shot``)."""

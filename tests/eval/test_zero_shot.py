@@ -1,0 +1,67 @@
+"""``compass.eval.zero_shot``: the left-out generalists' table, goals and curve, from result files."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from compass.eval.zero_shot import ZeroShotRow, mean_sr_se, write_zero_shot_report
+
+SCENES = ["a", "b"]
+
+
+def _result(path: Path, srs: list[float], trials: int = 100) -> Path:
+    results = [{"scene": s, "sr": sr, "trials": trials} for s, sr in zip(SCENES, srs, strict=True)]
+    path.write_text(json.dumps({"policy": "x", "embodiment": "r", "results": results}))
+    return path
+
+
+def test_mean_sr_and_its_standard_error_by_hand(tmp_path):
+    v = mean_sr_se(_result(tmp_path / "r.json", [0.5, 0.9]), SCENES)
+    assert v is not None
+    assert v.sr == pytest.approx(0.7)
+    assert v.se == pytest.approx(math.sqrt(0.25 / 100 + 0.09 / 100) / 2)  # sqrt(sum p(1-p)/n) / F
+    assert str(v) == "70.0 ± 2.9"
+    assert mean_sr_se(tmp_path / "missing.json", SCENES) is None
+    assert mean_sr_se(_result(tmp_path / "one.json", [0.5, 0.5]), [*SCENES, "c"]) is None  # a family missing
+
+
+def test_the_report_checks_each_goal_and_draws_the_curve(tmp_path):
+    r = lambda name, a, b: _result(tmp_path / f"{name}.json", [a, b])  # noqa: E731
+    rows = [
+        ZeroShotRow(  # +20 over its base, 0.95 of its specialist: both goals met
+            "good",
+            base=r("good_base", 0.4, 0.6),
+            specialist=r("good_spec", 0.8, 0.8),
+            generalists={
+                ("physical", 0): r("g0", 0.5, 0.5),
+                ("physical", 4): r("g4", 0.76, 0.76),
+                ("onehot", 0): r("o0", 0.5, 0.5),
+                ("onehot", 4): r("o4", 0.6, 0.6),
+            },
+        ),
+        ZeroShotRow(  # 10 points under its base: more than one SE below, goals missed
+            "bad",
+            base=r("bad_base", 0.6, 0.6),
+            specialist=None,
+            generalists={("physical", 4): r("b4", 0.5, 0.5), ("onehot", 4): r("bo4", 0.5, 0.5)},
+        ),
+    ]
+    table = write_zero_shot_report(tmp_path / "out", SCENES, 100, [0, 4], rows).read_text()
+    assert "| good | 50.0 ± 3.5 | 80.0 ± 2.8 | 50.0 ± 3.5 | 76.0 ± 3.0 | 50.0 ± 3.5 | 60.0 ± 3.5 |" in table
+    assert "| bad | 60.0 ± 3.5 | – | – | 50.0 ± 3.5 | – | 50.0 ± 3.5 |" in table
+    goal_rows = [
+        line for line in table.splitlines() if line.startswith("| good | +") or line.startswith("| bad | -")
+    ]
+    assert goal_rows == [
+        "| good | +26.0 | met | 0.95 | met | no |",
+        "| bad | -10.0 | missed | – | – | yes |",
+    ]
+    assert "mean over 2 robots: +8.0 points (goal ≥ +5: met)" in table  # (16 + 0) / 2
+    assert next(line for line in table.splitlines() if line.startswith("| robot | base")).count("n=") == 4
+    records = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
+    assert {"robot": "bad", "model": "generalist-physical", "bodies": 4}.items() <= records[-2].items()
+    assert (tmp_path / "out" / "curve.png").stat().st_size > 1000
