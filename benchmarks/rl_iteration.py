@@ -8,6 +8,11 @@ simulator + frozen base + actor, and the PPO update) and the ratio to the MLP cr
 
     python benchmarks/rl_iteration.py --base runs/standard/il [--pools 4,1] [--iterations 4]
 
+``--bodies K`` also times the MLP-critic loop on the first K random bodies of the zero-shot
+stage (``ZeroShotCfg``: kinds in turn, none near a shipped robot), each with its ratio to
+``--embodiment``: what one body's specialist costs per iteration against a shipped robot's.
+``--pools ''`` skips the depth critics.
+
 ``--breakdown`` instead profiles the MLP-critic loop (cProfile, set-up left out) and prints
 the share of the loop's time in each part: the simulator's step (its ray casting, shading and
 task drawing with A* planning inside it), the frozen base's forward pass and the PPO update.
@@ -24,6 +29,7 @@ import pstats
 import statistics
 import tempfile
 import time
+from pathlib import Path
 
 from compass.presets import get_preset
 from compass.train.residual_rl import train_residual
@@ -80,6 +86,18 @@ def breakdown(base: str, cfg, iterations: int) -> dict:
     return row
 
 
+def _random_bodies(preset: str, n: int) -> list[Path]:
+    """The first ``n`` bodies the zero-shot stage would train, written to a temporary folder."""
+    from compass.pipeline.zero_shot import random_bodies
+    from compass.sim.bodies import save_body
+
+    if n == 0:
+        return []
+    bodies = random_bodies(dataclasses.replace(get_preset(preset).zero_shot_cfg, bodies=(n,)))
+    folder = Path(tempfile.mkdtemp(prefix="bodies_"))
+    return [save_body(b, folder) for b in bodies]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", default="runs/standard/il")
@@ -89,6 +107,7 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=4)
     parser.add_argument("--route", default=None, help="SimCfg.route (default: the preset's)")
     parser.add_argument("--breakdown", action="store_true", help="where the MLP-critic loop's time goes")
+    parser.add_argument("--bodies", type=int, default=0, help="also time this many zero-shot random bodies")
     args = parser.parse_args()
     cfg = dataclasses.replace(get_preset(args.preset).rl, embodiment=args.embodiment)
     if args.route is not None:
@@ -114,7 +133,11 @@ def main() -> None:
         "ratio": 1.0,
     }
     print(json.dumps({**row, **common, "route": cfg.route}), flush=True)
-    for pool in (int(p) for p in args.pools.split(",")):
+    for path in _random_bodies(args.preset, args.bodies):
+        s = seconds_per_iteration(args.base, dataclasses.replace(cfg, embodiment=str(path)), args.iterations)
+        row = {"critic": "mlp", "s_per_iteration": round(s, 2), "env_steps_per_s": round(steps / s)}
+        print(json.dumps({**row, "ratio": round(s / mlp, 2), **common, "embodiment": path.stem}), flush=True)
+    for pool in (int(p) for p in args.pools.split(",") if p):
         depth_cfg = dataclasses.replace(cfg, depth_critic=True, depth_critic_pool=pool)
         s = seconds_per_iteration(args.base, depth_cfg, args.iterations)
         row = {

@@ -25,9 +25,9 @@ from compass.eval.zero_shot import ZeroShotRow, write_zero_shot_report
 from compass.jobs import Job, Workers, run_jobs
 from compass.pipeline.stages import EMBEDDINGS, Stage, distill_job, eval_path
 from compass.policies.runs import latest_checkpoint, read_meta
-from compass.presets import PipelineCfg
+from compass.presets import PipelineCfg, ZeroShotCfg
 from compass.sim.bodies import sample_bodies, save_body
-from compass.sim.embodiments import get_embodiment
+from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.train.residual_rl import train_residual
 
 SHIPPED = ("carter", "h1", "g1", "spot", "digit")
@@ -40,19 +40,22 @@ def _dir(root: Path) -> Path:
     return root / "zero_shot"
 
 
-def body_files(cfg: PipelineCfg, root: Path) -> list[Path]:
-    """The random bodies' YAML files, written on first use (absolute paths: runs record them)."""
-    zs = cfg.zero_shot_cfg
-    folder = (_dir(root) / "bodies").resolve()
-    bodies = sample_bodies(
+def random_bodies(zs: ZeroShotCfg) -> list[Embodiment]:
+    """The stage's random bodies: ``max(zs.bodies)`` of them, none near a shipped robot."""
+    return sample_bodies(
         max(zs.bodies),
         seed=zs.seed,
         kinds=zs.kinds,
         exclude=[get_embodiment(n) for n in SHIPPED],
         min_distance=zs.min_distance,
     )
+
+
+def body_files(cfg: PipelineCfg, root: Path) -> list[Path]:
+    """The random bodies' YAML files, written on first use (absolute paths: runs record them)."""
+    folder = (_dir(root) / "bodies").resolve()
     paths = []
-    for body in bodies:
+    for body in random_bodies(cfg.zero_shot_cfg):
         path = folder / f"{body.name}.yaml"
         if not path.is_file():
             folder.mkdir(parents=True, exist_ok=True)
