@@ -7,12 +7,14 @@ Torch-free and outside the layers (like ``compass.config``): every layer may imp
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 """Video files ``compass.sim.viz.write_video`` writes (H.264 MP4 or GIF, by suffix)."""
@@ -44,3 +46,11 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
         else:
             tmp.unlink(missing_ok=True)
         raise
+
+
+def merge_json(path: str | Path, new: dict[str, Any]) -> None:
+    """Merge ``new``'s keys into the JSON object in ``path`` (created if missing), written atomically."""
+    path = Path(path)
+    old = json.loads(path.read_text()) if path.is_file() else {}
+    with atomic_output(path) as tmp:
+        tmp.write_text(json.dumps({**old, **new}, indent=2) + "\n")

@@ -185,6 +185,8 @@ def test_a_onehot_generalist_on_more_than_eight_bodies_gets_a_slot_each(tiny_spe
     unseen = embedding_for(bodies[9], "onehot", g.trained)
     nearest = min(range(9), key=lambda k: body_distance(bodies[9], bodies[k]))
     assert int(unseen.argmax()) == g.trained.index(str(paths[nearest]))
+    shutil.rmtree(tmp_path / "bodies")  # a trained body finds its slot by name, without its file
+    assert int(embedding_for(bodies[4], "onehot", g.trained).argmax()) == g.trained.index(str(paths[4]))
     with torch.no_grad():
         mean, _ = g.model(torch.zeros(2, g.model.cfg.input_dim), unseen)
     assert mean.shape == (2, 3)

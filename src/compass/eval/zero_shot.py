@@ -65,7 +65,8 @@ def _goal_lines(rows: list[ZeroShotRow], scenes: list[str], top: int) -> list[st
     """Each robot's physical-e generalist on ``top`` bodies against the issue's goals."""
     lines = [
         "",
-        f"Goals, physical e on {top} bodies (difference SE: both SEs combined):",
+        f"Goals, physical e on {top} bodies (difference SE: both SEs combined as if independent; the "
+        "two share seeded tasks, so this SE is, if anything, too large):",
         "",
         "| robot | zero-shot − base | ≥ base + 10 | zero-shot / specialist | ≥ 90 % | below base by > 1 SE |",
         "|---|---|---|---|---|---|",
@@ -141,25 +142,40 @@ def write_zero_shot_report(
 
 
 def _curve(path: Path, rows: list[ZeroShotRow], scenes: list[str], counts: list[int]) -> None:
-    """Mean zero-shot SR over the left-out robots against the body count, one line per embedding."""
+    """Mean zero-shot SR against the body count, one line per embedding, every line over one robot set.
+
+    The set: the robots with a result at every point (all robots, if none has them all); the
+    base's and the specialists' means are over the same robots (the specialists': those of
+    them that have one), and the legend says how many.
+    """
+
+    def sr(file: Path | None) -> float | None:
+        v = mean_sr_se(file, scenes)
+        return None if v is None else v.sr
+
+    points = [(k, n) for k in KIND_LABELS for n in counts]
+    common = [r for r in rows if all(sr(r.generalists.get(p)) is not None for p in points)] or rows
     fig, ax = plt.subplots(figsize=(6.0, 3.8))
     for kind, style in (("physical", "-o"), ("onehot", "--s")):
         xs, ys = [], []
         for n in counts:
-            vals = [v.sr for r in rows if (v := mean_sr_se(r.generalists.get((kind, n)), scenes)) is not None]
+            vals = [v for r in common if (v := sr(r.generalists.get((kind, n)))) is not None]
             if vals:
                 xs.append(n)
                 ys.append(sum(vals) / len(vals))
         ax.plot(xs, ys, style, label=f"generalist, {KIND_LABELS[kind]}")
     for model, style in (("base", ":"), ("specialist", "-.")):
-        files = [r.base if model == "base" else r.specialist for r in rows]
-        vals = [v.sr for f in files if (v := mean_sr_se(f, scenes)) is not None]
+        vals = [v for r in common if (v := sr(r.base if model == "base" else r.specialist)) is not None]
         if vals:
             ax.axhline(
-                sum(vals) / len(vals), linestyle=style, color="gray", label=f"{model} (own robot), mean"
+                sum(vals) / len(vals),
+                linestyle=style,
+                color="gray",
+                label=f"{model} (own robot), {len(vals)} robots",
             )
+    ax.set_title(f"left out: {', '.join(r.robot for r in common)}", fontsize=9)
     ax.set_xlabel("random bodies in training (beside the shipped robots left in)")
-    ax.set_ylabel("mean SR on the left-out robots")
+    ax.set_ylabel("mean SR on the left-out robot")
     ax.set_ylim(0, 1)
     ax.set_xticks(counts)
     ax.grid(alpha=0.3)

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from pathlib import Path
 
 from compass.config import ConfigError, save_yaml
 from compass.eval.benchmark import write_benchmark, write_summary
+from compass.files import merge_json
 from compass.jobs import Workers, resolve
 from compass.pipeline.ablations import ABLATIONS
 from compass.pipeline.stages import MAIN_STAGES, video_path
@@ -22,13 +22,6 @@ STAGES = (*MAIN_STAGES, ABLATIONS, ZERO_SHOT)
 def stage_names() -> list[str]:
     """Names accepted by ``--force``."""
     return [s.name for s in STAGES]
-
-
-def _record_timings(root: Path, new: dict[str, float]) -> None:
-    """Merge stage wall times (seconds) into ``root/timings.json``: the last run of each stage."""
-    path = root / "timings.json"
-    old = json.loads(path.read_text()) if path.is_file() else {}
-    path.write_text(json.dumps({**old, **{k: round(v, 1) for k, v in new.items()}}, indent=2) + "\n")
 
 
 def run_pipeline(
@@ -62,7 +55,7 @@ def run_pipeline(
         stage.run(cfg, root, workers)
         timings[stage.name] = time.perf_counter() - t0
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: finished in {timings[stage.name]:.0f} s")
-        _record_timings(root, {stage.name: timings[stage.name]})
+        merge_json(root / "timings.json", {stage.name: round(timings[stage.name], 1)})  # the last run of each
     if timings:
         total = sum(timings.values())
         print(

@@ -88,9 +88,19 @@ def _run_il(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     train_il(_demos_path(cfg, root), root / "il", cfg.il)
 
 
+def trained_to(run: Path, steps: int) -> bool:
+    """Whether the run folder's latest checkpoint has reached ``steps`` (iterations)."""
+    ckpt = latest_checkpoint(run)
+    return ckpt is not None and int(read_meta(ckpt)["step"]) >= steps
+
+
+def recorded(path: Path, episodes: int) -> bool:
+    """Whether the specialist dataset ``path`` holds at least ``episodes`` episodes."""
+    return path.is_file() and int(load_specialist_data(path)[1]["episodes"]) >= episodes
+
+
 def _il_done(cfg: PipelineCfg, root: Path) -> bool:
-    ckpt = latest_checkpoint(root / "il")
-    return ckpt is not None and int(read_meta(ckpt)["step"]) >= cfg.il.steps
+    return trained_to(root / "il", cfg.il.steps)
 
 
 def eval_path(root: Path, model: str, embodiment: str) -> Path:
@@ -156,11 +166,7 @@ def _run_rl(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
 
 
 def _rl_done(cfg: PipelineCfg, root: Path) -> bool:
-    for emb in cfg.rl_embodiments:
-        ckpt = latest_checkpoint(root / "rl" / emb)
-        if ckpt is None or int(read_meta(ckpt)["step"]) < cfg.rl.iterations:
-            return False
-    return True
+    return all(trained_to(root / "rl" / emb, cfg.rl.iterations) for emb in cfg.rl_embodiments)
 
 
 def _run_eval_specialists(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
@@ -184,14 +190,8 @@ def _run_record(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
 
 
 def _record_done(cfg: PipelineCfg, root: Path) -> bool:
-    for emb in cfg.rl_embodiments:
-        path = root / "data" / f"{emb}.h5"
-        if (
-            not path.is_file()
-            or int(load_specialist_data(path)[1]["episodes"]) < cfg.record_specialists.episodes
-        ):
-            return False
-    return True
+    episodes = cfg.record_specialists.episodes
+    return all(recorded(root / "data" / f"{emb}.h5", episodes) for emb in cfg.rl_embodiments)
 
 
 def distill_job(data_dir: Path, out_dir: Path, cfg: DistillCfg) -> None:

@@ -13,24 +13,24 @@ zero-shot SR against ``n``. Outputs under ``<root>/zero_shot``: ``bodies/*.yaml`
 
 from __future__ import annotations
 
-import json
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from compass.data.specialists import load_specialist_data, record_specialist
+from compass.data.specialists import record_specialist
 from compass.eval.benchmark import result_file
 from compass.eval.cells import Cell, cell_done, evaluate_cells
 from compass.eval.zero_shot import ZeroShotRow, write_zero_shot_report
+from compass.files import merge_json
 from compass.jobs import Job, Workers, run_jobs
-from compass.pipeline.stages import EMBEDDINGS, Stage, distill_job, eval_path
-from compass.policies.runs import latest_checkpoint, read_meta
+from compass.pipeline.stages import EMBEDDINGS, Stage, distill_job, eval_path, recorded, trained_to
+from compass.policies.runs import latest_checkpoint
 from compass.presets import PipelineCfg, ZeroShotCfg
 from compass.sim.bodies import sample_bodies, save_body
-from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.sim.embodiments import Embodiment, builtin_embodiments, get_embodiment
 from compass.train.residual_rl import train_residual
 
-SHIPPED = ("carter", "h1", "g1", "spot", "digit")
+SHIPPED = tuple(builtin_embodiments())
 """The shipped robots: no random body is drawn near any of them."""
 UNTRAINED = "digit"
 """The shipped robot no specialist is trained for; its zero-shot generalists leave nothing out."""
@@ -65,42 +65,42 @@ def body_files(cfg: PipelineCfg, root: Path) -> list[Path]:
 
 
 def left_out_robots(cfg: PipelineCfg) -> list[str]:
-    """The robots a generalist is evaluated on without having seen them."""
-    return [*cfg.rl_embodiments, UNTRAINED]
+    """The robots a generalist is evaluated on without having seen them (digit once)."""
+    return [*cfg.rl_embodiments, *([UNTRAINED] if UNTRAINED not in cfg.rl_embodiments else [])]
 
 
-def _gen_dir(root: Path, robot: str, n: int, kind: str) -> Path:
-    return _dir(root) / "gen" / f"{robot}_n{n}_{kind}"
+@dataclass(frozen=True)
+class LeftOut:
+    """One leave-one-out generalist: ``kind`` embedding, first ``n`` bodies, without ``robot``."""
+
+    robot: str
+    n: int
+    kind: str
+
+    def folder(self, root: Path) -> Path:
+        """Its run folder."""
+        return _dir(root) / "gen" / f"{self.robot}_n{self.n}_{self.kind}"
+
+    def result(self, root: Path) -> Path:
+        """Its result file (on ``robot``)."""
+        return result_file(_dir(root) / "results", f"{self.kind}-n{self.n}", self.robot)
 
 
-def _result(root: Path, robot: str, n: int, kind: str) -> Path:
-    return result_file(_dir(root) / "results", f"{kind}-n{n}", robot)
-
-
-def _has_data(cfg: PipelineCfg, robot: str, n: int) -> bool:
-    """Whether leaving ``robot`` out leaves any dataset (shipped robots' or bodies')."""
-    return n > 0 or any(e != robot for e in cfg.rl_embodiments)
-
-
-def _cells(cfg: PipelineCfg, root: Path) -> list[Cell]:
-    scenes = tuple(cfg.eval.scenes)
-    trials = cfg.zero_shot_cfg.trials
+def generalists(cfg: PipelineCfg) -> list[LeftOut]:
+    """Every left-out generalist the stage trains: those whose robot's exclusion leaves data."""
+    robots = cfg.rl_embodiments
     return [
-        Cell(_gen_dir(root, robot, n, kind), robot, _result(root, robot, n, kind), scenes, trials=trials)
+        LeftOut(robot, n, kind)
         for robot in left_out_robots(cfg)
         for n in cfg.zero_shot_cfg.bodies
-        if _has_data(cfg, robot, n)
+        if n > 0 or any(e != robot for e in robots)
         for kind in EMBEDDINGS
     ]
 
 
-def _trained(run: Path, iterations: int) -> bool:
-    ckpt = latest_checkpoint(run)
-    return ckpt is not None and int(read_meta(ckpt)["step"]) >= iterations
-
-
-def _recorded(path: Path, episodes: int) -> bool:
-    return path.is_file() and int(load_specialist_data(path)[1]["episodes"]) >= episodes
+def _cells(cfg: PipelineCfg, root: Path) -> list[Cell]:
+    scenes, trials = tuple(cfg.eval.scenes), cfg.zero_shot_cfg.trials
+    return [Cell(g.folder(root), g.robot, g.result(root), scenes, trials=trials) for g in generalists(cfg)]
 
 
 class _Clock:
@@ -115,9 +115,7 @@ class _Clock:
         if count == 0:
             return
         print(f"zero_shot: {part}: {count} {what} in {seconds:.0f} s ({seconds / count:.1f} s each)")
-        old = json.loads(self.path.read_text()) if self.path.is_file() else {}
-        old[part] = {"jobs": count, "seconds": round(seconds, 1)}
-        self.path.write_text(json.dumps(old, indent=2) + "\n")
+        merge_json(self.path, {part: {"jobs": count, "seconds": round(seconds, 1)}})
 
 
 def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
@@ -131,58 +129,58 @@ def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     jobs = [
         Job(f"rl {b.stem}", train_residual, (root / "il", z / "rl" / b.stem, replace(rl, embodiment=str(b))))
         for b in bodies
-        if not _trained(z / "rl" / b.stem, rl.iterations)
+        if not trained_to(z / "rl" / b.stem, rl.iterations)
     ]
     run_jobs(jobs, workers, stage="zero_shot rl")
-    clock.lap("rl", len(jobs), "body specialists")
+    clock.lap("rl", len(jobs), "body specialist(s)")
     episodes = cfg.record_specialists.episodes
     jobs = [
         Job(f"record {b.stem}", record_specialist, (z / "rl" / b.stem, data, cfg.record_specialists))
         for b in bodies
-        if not _recorded(data := z / "data" / f"{b.stem}.h5", episodes)
+        if not recorded(data := z / "data" / f"{b.stem}.h5", episodes)
     ]
     run_jobs(jobs, workers, stage="zero_shot record")
-    clock.lap("record", len(jobs), "body datasets")
+    clock.lap("record", len(jobs), "body dataset(s)")
     shipped = sorted((root / "data").glob("*.h5"))
-    jobs = []
+    todo = generalists(cfg)
     for robot in left_out_robots(cfg):
-        for n in zs.bodies:
-            if not _has_data(cfg, robot, n):
-                print(f"zero_shot: no generalist without {robot} on {n} bodies (no dataset would be left)")
-                continue
-            files = shipped + [z / "data" / f"{b.stem}.h5" for b in bodies[:n]]
-            exclude = () if robot == UNTRAINED else (robot,)
-            for kind in EMBEDDINGS:
-                dcfg = replace(cfg.distill, embedding=kind, exclude=exclude)
-                jobs.append(
-                    Job(
-                        f"distill {robot} n{n} {kind}",
-                        distill_job,
-                        (files, _gen_dir(root, robot, n, kind), dcfg),
-                    )
-                )
+        if 0 in zs.bodies and not any(g.robot == robot and g.n == 0 for g in todo):
+            print(f"zero_shot: no generalist without {robot} on 0 bodies (no dataset would be left)")
+    jobs = [
+        Job(
+            f"distill {g.robot} n{g.n} {g.kind}",
+            distill_job,
+            (
+                shipped + [z / "data" / f"{b.stem}.h5" for b in bodies[: g.n]],
+                g.folder(root),
+                replace(
+                    cfg.distill,
+                    embedding=g.kind,
+                    exclude=(g.robot,) if g.robot in cfg.rl_embodiments else (),
+                ),
+            ),
+        )
+        for g in todo
+        if latest_checkpoint(g.folder(root)) is None
+    ]
     run_jobs(jobs, workers, stage="zero_shot distill")
-    clock.lap("distill", len(jobs), "generalists")
+    clock.lap("distill", len(jobs), "generalist(s)")
     cells = [c for c in _cells(cfg, root) if not cell_done(c.out, c.scenes)]
     evaluate_cells(cells, cfg.eval, cfg.camera, workers, "zero_shot eval")
-    clock.lap("eval", len(cells), "left-out cells")
+    clock.lap("eval", len(cells), "left-out cell(s)")
     table = _write_report(cfg, root)
     print(table.read_text())
     print(f"zero-shot curve: {table.parent / 'curve.png'}")
 
 
 def _write_report(cfg: PipelineCfg, root: Path) -> Path:
+    todo = generalists(cfg)
     rows = [
         ZeroShotRow(
             robot,
             base=eval_path(root, "base", robot),
-            specialist=eval_path(root, "specialist", robot) if robot != UNTRAINED else None,
-            generalists={
-                (kind, n): _result(root, robot, n, kind)
-                for n in cfg.zero_shot_cfg.bodies
-                if _has_data(cfg, robot, n)
-                for kind in EMBEDDINGS
-            },
+            specialist=eval_path(root, "specialist", robot) if robot in cfg.rl_embodiments else None,
+            generalists={(g.kind, g.n): g.result(root) for g in todo if g.robot == robot},
         )
         for robot in left_out_robots(cfg)
     ]

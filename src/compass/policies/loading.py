@@ -28,7 +28,7 @@ from compass.models.residual import ResidualActor
 from compass.models.world_model import BaseNavigator
 from compass.policies.runs import CheckpointError, load_checkpoint, load_weights, resolve_checkpoint
 from compass.sim.bodies import FEATURE_NORM
-from compass.sim.embodiments import Embodiment
+from compass.sim.embodiments import Embodiment, same_robot
 from compass.sim.simcfg import CameraCfg
 
 KINDS = ("base", "residual", "generalist")
@@ -141,8 +141,13 @@ def embedding_for(emb: Embodiment, kind: str, trained: list[str]) -> torch.Tenso
     """The embedding of a robot given the trained robots (an unseen one: nearest one-hot slot)."""
     if kind == "physical":
         return physical_embedding(emb)
-    nearest = nearest_trained(emb, trained)
-    return onehot_embedding(emb.name, trained, nearest=nearest)
+    slot = trained_entry(emb, trained)
+    return onehot_embedding(emb.name, trained, nearest=slot or nearest_trained(emb, trained))
+
+
+def trained_entry(emb: Embodiment, trained: list[str]) -> str | None:
+    """The entry of ``trained`` that is ``emb`` (by name, or a YAML file's stem), or None."""
+    return next((t for t in trained if same_robot(emb.name, t)), None)
 
 
 @dataclass

@@ -41,7 +41,7 @@ from compass.models.config import WorldModelCfg
 from compass.models.generalist import nearest_trained
 from compass.models.world_model import BaseNavigator, WorldState
 from compass.policies.compose import compose, residual_input
-from compass.policies.loading import embedding_for, load
+from compass.policies.loading import embedding_for, load, trained_entry
 from compass.sim.embodiments import Embodiment, get_embodiment
 
 __all__ = [
@@ -166,7 +166,7 @@ def build_step(policy_dir: str | Path, embodiment: str | Path | None) -> tuple[B
         step = GeneralistStep(loaded.base, gen.model.eval())
         vector = embedding_for(emb, gen.cfg.embedding, gen.trained)
         info = {"embedding": [float(v) for v in vector], "trained": gen.trained}
-        if gen.cfg.embedding == "onehot" and emb.name not in gen.trained:
+        if gen.cfg.embedding == "onehot" and trained_entry(emb, gen.trained) is None:
             info["onehot_slot"] = nearest_trained(emb, gen.trained)
     else:
         step = BaseStep(loaded.base)

@@ -198,6 +198,21 @@ class Embodiment:
 _ROBOT_DIR = "robots"
 
 
+def same_robot(wanted: str, entry: str) -> bool:
+    """Whether ``wanted`` (a robot name or YAML path) names the robot ``entry`` was recorded as.
+
+    The same name, the same YAML file (however its path is written), or a YAML robot's stem
+    (a body's file is ``<name>.yaml``).
+    """
+    if wanted == entry:
+        return True
+    if not entry.endswith((".yaml", ".yml")):
+        return False
+    if wanted.endswith((".yaml", ".yml")):
+        return Path(wanted).resolve() == Path(entry).resolve()
+    return wanted == Path(entry).stem
+
+
 def builtin_embodiments() -> list[str]:
     """Names of the embodiments shipped with the package."""
     root = resources.files("compass.sim").joinpath(_ROBOT_DIR)

@@ -23,24 +23,10 @@ from compass.policies.loading import embedding_for
 from compass.policies.runs import latest_checkpoint, read_meta, save_checkpoint, weights_digest
 from compass.progress import progress_bar
 from compass.sim.bodies import FEATURE_NORM
-from compass.sim.embodiments import get_embodiment
+from compass.sim.embodiments import get_embodiment, same_robot
 from compass.train.config import DistillCfg
 
 CANONICAL_ORDER = ("carter", "h1", "g1", "spot")
-
-
-def _same_robot(wanted: str, recorded: str) -> bool:
-    """Whether ``--exclude`` entry ``wanted`` names the robot a dataset was ``recorded`` on.
-
-    The same name, the same YAML file (however its path is written), or a YAML robot's stem.
-    """
-    if wanted == recorded:
-        return True
-    if not recorded.endswith((".yaml", ".yml")):
-        return False
-    if wanted.endswith((".yaml", ".yml")):
-        return Path(wanted).resolve() == Path(recorded).resolve()
-    return wanted == Path(recorded).stem
 
 
 def dataset_files(data: str | Path | Sequence[str | Path]) -> list[Path]:
@@ -76,17 +62,22 @@ def train_distill(
     torch.manual_seed(cfg.seed)
     parts, names, left_out = [], [], set()
     bases: dict[str, str] = {}  # weights digest -> the first path recorded for it
+    digests: dict[str, str] = {}  # base path -> its weights digest
     for f in files:
         arrays, attrs = load_specialist_data(f)
         name = str(attrs["embodiment"])
-        if left := {e for e in cfg.exclude if _same_robot(e, name)}:
+        if left := {e for e in cfg.exclude if same_robot(e, name)}:
             left_out |= left
             continue
         keep = arrays["success"] if cfg.data == "good" else np.ones(len(arrays["action"]), bool)
         parts.append((name, {k: torch.from_numpy(v[keep]) for k, v in arrays.items()}))
         names.append(name)
         base = str(read_meta(latest_checkpoint(attrs["specialist"]) or attrs["specialist"])["base"])
-        bases.setdefault(weights_digest(base) if Path(base).is_dir() else base, base)
+        if base not in digests:
+            if not Path(base).is_dir():
+                raise ConfigError(f"{f}: its specialist's base policy {base} is gone; record it again")
+            digests[base] = weights_digest(base)
+        bases.setdefault(digests[base], base)
     missing = sorted(set(cfg.exclude) - left_out)
     if missing:
         raise ConfigError(f"exclude: no dataset of '{missing[0]}' in {where} to leave out")
