@@ -31,7 +31,12 @@ def test_loss_falls_when_overfitting_a_small_batch():
     assert last < 0.5 * first, (first, last)
 
 
-def test_training_resumes_after_a_kill_identically(tmp_path, tiny_demos):
+def test_training_resumes_after_a_kill_identically(tmp_path, tiny_demos, monkeypatch):
+    from compass import threads
+
+    # bit-reproducible with a fixed thread count only: without one, threads.adapt() resizes the
+    # pool to what other work leaves free (an earlier CLI test unfixes it), and sums change order
+    monkeypatch.setenv(threads.ENV_VAR, str(torch.get_num_threads()))
     cfg = ILCfg(model=TINY, steps=6, batch_size=2, seq_len=4, eval_every=3, checkpoint_every=3)
     straight = train_il(tiny_demos, tmp_path / "a", cfg, show_progress=False)
 
