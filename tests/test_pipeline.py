@@ -278,11 +278,12 @@ def test_the_ablations_stage_trains_and_evaluates_each_variant(run_copy):
 
 
 def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_copy):
+    from compass.pipeline.zero_shot import zero_shot_done
     from compass.sim.bodies import body_distance
     from compass.sim.embodiments import get_embodiment, load_embodiment
 
     root, zs = run_copy / "quick", CFG.zero_shot_cfg
-    code, out, _ = _pipeline(run_copy, "--zero-shot", *WORKERS)
+    code, out, _ = _pipeline(run_copy, "--zero-shot")  # in-process: 14 s less than starting Ray
     assert code == 0 and "zero_shot: running" in out and out.count("done, skipping") == 10
     z = root / "zero_shot"
     bodies = sorted((z / "bodies").glob("*.yaml"))
@@ -304,11 +305,10 @@ def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_cop
     for name in trained:
         robot, count, kind = name.split("_")
         report = json.loads((z / "results" / f"{kind}-{count}_{robot}.json").read_text())
-        assert report["embodiment"] == robot and [r["scene"] for r in report["results"]] == list(
-            CFG.eval.scenes
-        )
+        assert report["embodiment"] == robot and [r["scene"] for r in report["results"]] == list(zs.scenes)
         assert all(r["trials"] == zs.trials for r in report["results"])
     table = (z / "table.md").read_text()
     assert "| h1 | " in table and "| digit | " in table and (z / "curve.png").stat().st_size > 0
-    code, out, _ = _pipeline(run_copy, "--zero-shot")
-    assert code == 0 and "zero_shot: done, skipping" in out and "running" not in out
+    assert zero_shot_done(replace(CFG, zero_shot=True), root)  # a rerun skips the stage
+    (z / "table.md").unlink()
+    assert not zero_shot_done(replace(CFG, zero_shot=True), root)

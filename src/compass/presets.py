@@ -32,6 +32,8 @@ class ZeroShotCfg:
     """PPO iterations per body's specialist (None: ``PipelineCfg.rl.iterations``)."""
     trials: int = 32
     """Trials per family in each left-out robot's evaluation."""
+    scenes: tuple[str, ...] | None = None
+    """Families of that evaluation (None: ``EvalCfg.scenes``, the four main ones)."""
 
     def __post_init__(self) -> None:
         if not self.bodies or min(self.bodies) < 0:
@@ -105,7 +107,7 @@ PRESETS: dict[str, PipelineCfg] = {
         record_specialists=SpecialistRecordCfg(episodes=4, num_envs=4, pool_size=2),
         distill=DistillCfg(steps=50, batch_size=64),
         distill_ablations=("mse",),  # its 40-step base never reaches a goal: no data for "good"
-        zero_shot_cfg=ZeroShotCfg(bodies=(0, 1), iterations=1, trials=2),
+        zero_shot_cfg=ZeroShotCfg(bodies=(0, 1), iterations=1, trials=2, scenes=("office",)),
     ),
     "standard": PipelineCfg(
         name="standard",

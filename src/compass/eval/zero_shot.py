@@ -108,7 +108,7 @@ def write_zero_shot_report(
     kinds = list(KIND_LABELS)
     cols = [(k, n) for k in kinds for n in counts]
     lines = [
-        f"### Zero-shot generalists on robots they never saw (mean SR % over {len(scenes)} families ± SE)",
+        f"### Zero-shot generalists on robots they never saw (mean SR % over {', '.join(scenes)} ± SE)",
         "",
         f"Each generalist: the shipped specialists' datasets without that robot's, plus the first n random "
         f"bodies'; {trials} trials per family (base and specialist: the main evaluation's).",

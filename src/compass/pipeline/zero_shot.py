@@ -98,8 +98,12 @@ def generalists(cfg: PipelineCfg) -> list[LeftOut]:
     ]
 
 
+def _scenes(cfg: PipelineCfg) -> tuple[str, ...]:
+    return cfg.zero_shot_cfg.scenes or tuple(cfg.eval.scenes)
+
+
 def _cells(cfg: PipelineCfg, root: Path) -> list[Cell]:
-    scenes, trials = tuple(cfg.eval.scenes), cfg.zero_shot_cfg.trials
+    scenes, trials = _scenes(cfg), cfg.zero_shot_cfg.trials
     return [Cell(g.folder(root), g.robot, g.result(root), scenes, trials=trials) for g in generalists(cfg)]
 
 
@@ -185,7 +189,7 @@ def _write_report(cfg: PipelineCfg, root: Path) -> Path:
         for robot in left_out_robots(cfg)
     ]
     return write_zero_shot_report(
-        _dir(root), list(cfg.eval.scenes), cfg.zero_shot_cfg.trials, list(cfg.zero_shot_cfg.bodies), rows
+        _dir(root), list(_scenes(cfg)), cfg.zero_shot_cfg.trials, list(cfg.zero_shot_cfg.bodies), rows
     )
 
 
