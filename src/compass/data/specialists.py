@@ -111,8 +111,10 @@ def record_specialist(
     return out
 
 
-def load_specialist_data(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read and validate one specialist dataset."""
+def load_specialist_data(
+    path: str | Path, names: tuple[str, ...] | None = None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read and validate one specialist dataset (only the arrays ``names``, default all)."""
     import h5py
 
     path = Path(path)
@@ -123,4 +125,4 @@ def load_specialist_data(path: str | Path) -> tuple[dict[str, np.ndarray], dict[
                 p_dim = int(f["p_hat"].shape[1]) if "p_hat" in f else 0
         except OSError:
             pass
-    return read_validated(path, specialist_fields(p_dim), None)
+    return read_validated(path, specialist_fields(p_dim), names)

@@ -8,8 +8,10 @@ the number of random training bodies, physical vs one-hot embedding).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,11 +59,15 @@ def mean_sr_se(path: Path | None, scenes: list[str]) -> MeanSR | None:
     return MeanSR(sum(p for p, _ in ps) / len(ps), math.sqrt(var))
 
 
+Stat = Callable[[Path | None], MeanSR | None]
+"""A result file's ``mean_sr_se`` over the report's families."""
+
+
 def _cell(v: MeanSR | None) -> str:
     return "–" if v is None else str(v)
 
 
-def _goal_lines(rows: list[ZeroShotRow], scenes: list[str], top: int) -> list[str]:
+def _goal_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
     """Each robot's physical-e generalist on ``top`` bodies against the issue's goals."""
     lines = [
         "",
@@ -72,9 +78,9 @@ def _goal_lines(rows: list[ZeroShotRow], scenes: list[str], top: int) -> list[st
         "|---|---|---|---|---|---|",
     ]
     for row in rows:
-        gen = mean_sr_se(row.generalists.get(("physical", top)), scenes)
-        base = mean_sr_se(row.base, scenes)
-        spec = mean_sr_se(row.specialist, scenes)
+        gen = stat(row.generalists.get(("physical", top)))
+        base = stat(row.base)
+        spec = stat(row.specialist)
         if gen is None or base is None:
             lines.append(f"| {row.robot} | – | – | – | – | – |")
             continue
@@ -88,8 +94,8 @@ def _goal_lines(rows: list[ZeroShotRow], scenes: list[str], top: int) -> list[st
     both = [
         (p, o)
         for row in rows
-        if (p := mean_sr_se(row.generalists.get(("physical", top)), scenes)) is not None
-        and (o := mean_sr_se(row.generalists.get(("onehot", top)), scenes)) is not None
+        if (p := stat(row.generalists.get(("physical", top)))) is not None
+        and (o := stat(row.generalists.get(("onehot", top)))) is not None
     ]
     if both:
         gap = sum(p.sr - o.sr for p, o in both) / len(both)
@@ -105,6 +111,7 @@ def write_zero_shot_report(
     out_dir: Path, scenes: list[str], trials: int, counts: list[int], rows: list[ZeroShotRow]
 ) -> Path:
     """table.md, results.json and curve.png in ``out_dir``; returns the table's path."""
+    stat: Stat = functools.cache(lambda path: mean_sr_se(path, scenes))  # each file read once
     kinds = list(KIND_LABELS)
     cols = [(k, n) for k in kinds for n in counts]
     lines = [
@@ -118,8 +125,8 @@ def write_zero_shot_report(
     ]
     records: list[dict[str, Any]] = []
     for row in rows:
-        base, spec = mean_sr_se(row.base, scenes), mean_sr_se(row.specialist, scenes)
-        gens = {c: mean_sr_se(row.generalists.get(c), scenes) for c in cols}
+        base, spec = stat(row.base), stat(row.specialist)
+        gens = {c: stat(row.generalists.get(c)) for c in cols}
         lines.append(
             f"| {row.robot} | {_cell(base)} | {_cell(spec)} | "
             + " | ".join(_cell(gens[c]) for c in cols)
@@ -130,18 +137,18 @@ def write_zero_shot_report(
         ]:
             if v is not None:
                 records.append({"robot": row.robot, "model": model, "bodies": n, "mean_sr": v.sr, "se": v.se})
-    lines += _goal_lines(rows, scenes, max(counts))
+    lines += _goal_lines(rows, stat, max(counts))
     out_dir.mkdir(parents=True, exist_ok=True)
     table = out_dir / "table.md"
     table.write_text("\n".join(lines) + "\n")
     (out_dir / "results.json").write_text(
         json.dumps({"scenes": scenes, "trials": trials, "rows": records}, indent=2) + "\n"
     )
-    _curve(out_dir / "curve.png", rows, scenes, counts)
+    _curve(out_dir / "curve.png", rows, stat, counts)
     return table
 
 
-def _curve(path: Path, rows: list[ZeroShotRow], scenes: list[str], counts: list[int]) -> None:
+def _curve(path: Path, rows: list[ZeroShotRow], stat: Stat, counts: list[int]) -> None:
     """Mean zero-shot SR against the body count, one line per embedding, every line over one robot set.
 
     The set: the robots with a result at every point (all robots, if none has them all); the
@@ -150,7 +157,7 @@ def _curve(path: Path, rows: list[ZeroShotRow], scenes: list[str], counts: list[
     """
 
     def sr(file: Path | None) -> float | None:
-        v = mean_sr_se(file, scenes)
+        v = stat(file)
         return None if v is None else v.sr
 
     points = [(k, n) for k in KIND_LABELS for n in counts]

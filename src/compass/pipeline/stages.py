@@ -96,7 +96,7 @@ def trained_to(run: Path, steps: int) -> bool:
 
 def recorded(path: Path, episodes: int) -> bool:
     """Whether the specialist dataset ``path`` holds at least ``episodes`` episodes."""
-    return path.is_file() and int(load_specialist_data(path)[1]["episodes"]) >= episodes
+    return path.is_file() and int(load_specialist_data(path, ("success",))[1]["episodes"]) >= episodes
 
 
 def _il_done(cfg: PipelineCfg, root: Path) -> bool:

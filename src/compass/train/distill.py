@@ -64,11 +64,12 @@ def train_distill(
     bases: dict[str, str] = {}  # weights digest -> the first path recorded for it
     digests: dict[str, str] = {}  # base path -> its weights digest
     for f in files:
-        arrays, attrs = load_specialist_data(f)
+        _, attrs = load_specialist_data(f, ("success",))  # a left-out robot's arrays stay unread
         name = str(attrs["embodiment"])
         if left := {e for e in cfg.exclude if same_robot(e, name)}:
             left_out |= left
             continue
+        arrays, _ = load_specialist_data(f)
         keep = arrays["success"] if cfg.data == "good" else np.ones(len(arrays["action"]), bool)
         parts.append((name, {k: torch.from_numpy(v[keep]) for k, v in arrays.items()}))
         names.append(name)
