@@ -1,11 +1,13 @@
 # Two entry points for a fresh machine:
 #   make pipeline   -> creates .venv and runs `compass pipeline` (default preset, one Ray worker per CPU)
 #   make test       -> creates .venv and runs lint, import layers, type check and the test suite
+#                      (on TEST_WORKERS=2 pytest-xdist workers, one test file per worker at a time)
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 PRESET ?= standard
 WORKERS ?= auto
+TEST_WORKERS ?= 2
 
 .PHONY: pipeline test lint typecheck bench clean
 
@@ -28,7 +30,7 @@ typecheck: $(BIN)/compass
 	$(BIN)/mypy
 
 test: lint typecheck
-	$(BIN)/pytest
+	$(BIN)/pytest -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(BIN)/compass
 	$(BIN)/python benchmarks/sim_throughput.py

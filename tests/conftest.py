@@ -7,12 +7,14 @@ make tests depend on each other's side effects).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 import torch
 import yaml
 
+from compass import threads
 from compass.data.config import RecordCfg, SpecialistRecordCfg
 from compass.data.demos import record_demos
 from compass.data.specialists import record_specialist
@@ -26,6 +28,9 @@ from compass.train.il import train_il
 from compass.train.residual_rl import train_residual
 
 torch.set_num_threads(1)
+_XDIST_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+if _XDIST_WORKERS > 1:  # ``make test`` runs ``pytest -n 2``: each worker sizes its pools to its share
+    os.environ.setdefault(threads.ENV_VAR, str(max(1, threads.available_cpus() // _XDIST_WORKERS)))
 
 TINY = WorldModelCfg(
     image_height=32,
@@ -173,3 +178,35 @@ def tiny_onnx(tmp_path_factory: pytest.TempPathFactory, tiny_runs: dict[str, Pat
         "specialist": export_onnx(tiny_runs["specialist"], root / "h1.onnx"),
         "generalist": export_onnx(tiny_runs["generalist"], root / "gen_h1.onnx", "h1"),
     }
+
+
+FIRST = ("tests/test_pipeline.py", "tests/test_jobs.py", "tests/train/test_distributed.py")
+"""The files that take longest, in that order: started first, so that ``pytest -n 2`` (``make
+test``) runs them beside the rest rather than after it (``--dist loadfile`` keeps each file on
+one worker, so its module fixtures are built once)."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Move ``FIRST``'s tests to the front, keeping every other test in collection order."""
+    rank = {name: i for i, name in enumerate(FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(FIRST)))
+
+
+@pytest.fixture(scope="session", autouse=True)
+def one_ray_start_per_session():
+    """Ray starts once per test process and stops at its end, not after each ``run_jobs`` caller.
+
+    A local Ray start and its first workers cost about 15 s on 2 cores, and five tests start
+    one (the pipeline's ``--workers 2`` runs and ``test_jobs``). ``compass.jobs.shutdown`` is a
+    no-op until the session ends; Ray's workers get the repository root on their path so they
+    can import test modules' job functions.
+    """
+    from compass import jobs
+
+    root = str(Path(__file__).parents[1])
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PYTHONPATH", os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
+        real = jobs.shutdown
+        mp.setattr(jobs, "shutdown", lambda: None)
+        yield
+    real()

@@ -69,30 +69,24 @@ def test_without_ray_the_jobs_run_in_process(monkeypatch: pytest.MonkeyPatch, ca
 
 
 @needs_ray
-def test_ray_jobs_return_in_job_order_with_their_thread_count(tmp_path: Path, monkeypatch) -> None:
-    from compass import jobs
-
-    root = str(Path(__file__).parents[1])  # Ray workers import this module's functions (tests.test_jobs)
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
-    jobs.shutdown()
-    try:
-        out = run_jobs([Job(f"sq {i}", square, (i,)) for i in range(5)], Workers(2, threads=1))
-        assert out == [0, 1, 4, 9, 16]
-        assert run_jobs([Job("threads", threads_seen)], Workers(2, threads=1)) == [(1, 1)]
-        with pytest.raises(ConfigError, match="no such robot"):  # the job's own error, one line
-            run_jobs([Job("bad", refuse, ("robo",)), Job("sq", square, (2,))], Workers(2, threads=1))
-        marker = tmp_path / "marker"
-        assert run_jobs([Job("dies", die_once, (str(marker),))], Workers(2, threads=1)) == ["died"]
-        with pytest.raises(RuntimeError, match="job 'doomed' was lost .*rerun the same command"):
-            run_jobs([Job("doomed", die_always)], Workers(2, threads=1))
-    finally:
-        jobs.shutdown()
+def test_ray_jobs_return_in_job_order_with_their_thread_count(tmp_path: Path) -> None:
+    # Ray workers import this module's functions (tests.test_jobs): conftest puts the
+    # repository root on their path, and keeps one Ray instance for the session
+    out = run_jobs([Job(f"sq {i}", square, (i,)) for i in range(5)], Workers(2, threads=1))
+    assert out == [0, 1, 4, 9, 16]
+    assert run_jobs([Job("threads", threads_seen)], Workers(2, threads=1)) == [(1, 1)]
+    with pytest.raises(ConfigError, match="no such robot"):  # the job's own error, one line
+        run_jobs([Job("bad", refuse, ("robo",)), Job("sq", square, (2,))], Workers(2, threads=1))
+    marker = tmp_path / "marker"
+    assert run_jobs([Job("dies", die_once, (str(marker),))], Workers(2, threads=1)) == ["died"]
+    with pytest.raises(RuntimeError, match="job 'doomed' was lost .*rerun the same command"):
+        run_jobs([Job("doomed", die_always)], Workers(2, threads=1))
 
 
 @needs_ray
 def test_parallel_evaluation_writes_what_the_serial_one_writes(tmp_path: Path, tiny_base_run: Path) -> None:
     """Two scenes x two robots on 2 Ray workers, 1 thread each == the same jobs in-process."""
-    from compass import jobs, threads
+    from compass import threads
     from compass.eval.cells import Cell, evaluate_cells
     from compass.presets import get_preset
     from compass.sim.simcfg import CameraCfg
@@ -119,7 +113,6 @@ def test_parallel_evaluation_writes_what_the_serial_one_writes(tmp_path: Path, t
             }
     finally:
         threads.configure(before)
-        jobs.shutdown()
     assert files["serial"] == files["ray"]
     report = json.loads(files["ray"]["base_h1.json"])
     assert [r["scene"] for r in report["results"]] == list(scenes)
