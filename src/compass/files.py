@@ -1,6 +1,9 @@
 """Output files: one atomic write, and the video formats the project writes.
 
-``atomic_output``: a file or folder appears at its path complete, or not at all.
+``atomic_output``: a file or folder appears at its path complete, or not at all; every
+result, report, figure and checkpoint the project writes goes through it (``write_atomic``
+and ``save_figure`` for the common cases), so a killed run never leaves a half-written file
+that a stage's done-check would take for a finished one.
 
 Torch-free and outside the layers (like ``compass.config``): every layer may import it.
 """
@@ -48,9 +51,24 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
         raise
 
 
+def write_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through ``atomic_output``; returns ``path``."""
+    path = Path(path)
+    with atomic_output(path) as tmp:
+        tmp.write_text(text)
+    return path
+
+
+def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
+    """``fig.savefig`` (matplotlib) to ``path`` through ``atomic_output``; the format follows the suffix."""
+    path = Path(path)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
+    return path
+
+
 def merge_json(path: str | Path, new: dict[str, Any]) -> None:
     """Merge ``new``'s keys into the JSON object in ``path`` (created if missing), written atomically."""
     path = Path(path)
     old = json.loads(path.read_text()) if path.is_file() else {}
-    with atomic_output(path) as tmp:
-        tmp.write_text(json.dumps({**old, **new}, indent=2) + "\n")
+    write_atomic(path, json.dumps({**old, **new}, indent=2) + "\n")

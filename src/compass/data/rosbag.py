@@ -25,8 +25,8 @@ than it, and writes ``/cmd_vel`` (TwistStamped, stamped as the image) plus
 
 from __future__ import annotations
 
+import contextlib
 import shutil
-import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from compass.config import ConfigError
+from compass.files import atomic_output
 from compass.runtime.messages import (
     MessageError,
     OdometryBuffer,
@@ -140,14 +141,18 @@ class _Messages:
 
 
 class _McapOut:
-    """A rosbag2 writer whose one ``.mcap`` file becomes ``out`` when closed."""
+    """A rosbag2 writer whose one ``.mcap`` file becomes ``tmp`` when closed.
 
-    def __init__(self, out: Path, kinds: tuple[str, ...], msgs: _Messages):
+    ``tmp`` is ``compass.files.atomic_output``'s temporary, so the bag appears at its path
+    complete or not at all; rosbags writes its folder (``<tmp>.d``) beside it meanwhile.
+    """
+
+    def __init__(self, tmp: Path, kinds: tuple[str, ...], msgs: _Messages):
         from rosbags.rosbag2 import StoragePlugin, Writer
 
-        self.out, self.msgs = out, msgs
-        self.tmp = Path(tempfile.mkdtemp(prefix=".bag-", dir=out.parent))
-        self.writer = Writer(self.tmp / "bag", version=9, storage_plugin=StoragePlugin.MCAP)
+        self.tmp, self.msgs = tmp, msgs
+        self.folder = tmp.with_name(tmp.name + ".d")
+        self.writer = Writer(self.folder, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.conns = {k: self.writer.add_connection(TOPICS[k], TYPES[k], typestore=msgs.ts) for k in kinds}
 
@@ -155,12 +160,14 @@ class _McapOut:
         data = self.msgs.ts.serialize_cdr(msg, TYPES[kind])
         self.writer.write(self.conns[kind], int(round(stamp * 1e9)), data)
 
-    def close(self, keep: bool = True) -> None:
-        self.writer.close()
-        if keep:
-            (mcap,) = (self.tmp / "bag").glob("*.mcap")
-            mcap.replace(self.out)
-        shutil.rmtree(self.tmp, ignore_errors=True)
+    def close(self) -> None:
+        """Close the writer and move its ``.mcap`` file onto ``tmp``; the folder is removed."""
+        try:
+            self.writer.close()
+            (mcap,) = self.folder.glob("*.mcap")
+            mcap.replace(self.tmp)
+        finally:
+            shutil.rmtree(self.folder, ignore_errors=True)
 
 
 # ----------------------------------------------------------------------------- recording
@@ -202,10 +209,14 @@ def record_sim_bag(
     env = NavVecEnv(SimCfg(num_envs=1, embodiment=embodiment, scene=scene, camera=camera, seed=seed))
     policy: Any = NavigatorPolicy(env, model) if model is not None else TeacherPolicy(env)
     msgs = _Messages()
-    bag = _McapOut(out, ("image", "odom", "goal", "route", "cmd"), msgs)
     summary = BagSummary(out)
     dt = env.cfg.dt
-    try:
+    with contextlib.ExitStack() as stack:
+        stack.callback(env.close)
+        bag = _McapOut(
+            stack.enter_context(atomic_output(out)), ("image", "odom", "goal", "route", "cmd"), msgs
+        )
+        stack.callback(bag.close)  # runs before atomic_output moves (or, on an error, drops) the file
         obs, _ = env.reset()
         policy.reset(torch.ones(1, dtype=torch.bool))
         goal_sent: np.ndarray | None = None
@@ -238,12 +249,6 @@ def record_sim_bag(
             summary.steps += 1
             if progress is not None:
                 progress(k + 1)
-    except BaseException:
-        bag.close(keep=False)
-        raise
-    finally:
-        env.close()
-    bag.close()
     return summary
 
 
@@ -294,7 +299,6 @@ def replay_bag(
         raise BagError(f"{bag}: no such bag")
     nav = Navigator(model, embodiment)
     msgs = _Messages()
-    writer = _McapOut(out, ("cmd", "status"), msgs)
     odom = OdometryBuffer()
     odom_frame: str | None = None
     summary = BagSummary(out)
@@ -308,39 +312,42 @@ def replay_bag(
             key = command.reason.split(":")[0]
             summary.stops[key] = summary.stops.get(key, 0) + 1
 
-    try:
-        for topic, _, msg in _read(bag):
-            if topic == TOPICS["odom"]:
-                reading = odometry(msg)
-                odom.add(reading)
-                odom_frame = reading.frame
-            elif topic == TOPICS["goal"]:
-                try:
-                    nav.set_goal(pose_to_goal(msg))
-                    summary.episodes += 1
-                except ValueError:
-                    pass  # the navigator now has no goal: its steps stop with the reason
-            elif topic == TOPICS["route"]:
-                try:
-                    nav.set_route(path_to_route(msg, odom_frame))
-                except ValueError:
-                    pass  # rejected routes make the navigator stop until a valid one arrives
-            else:
-                t = stamp_seconds(msg.header)
-                try:
-                    rgb = (compressed_to_rgb if hasattr(msg, "format") else image_to_rgb)(msg, size)
-                except MessageError as err:
-                    emit(t, Command(0.0, 0.0, 0.0, Status.INVALID_INPUT, str(err)))
-                    continue
-                reading_at = odom.at(t)
-                if reading_at is None:
-                    emit(t, Command(0.0, 0.0, 0.0, Status.INVALID_INPUT, "odom: none at or before the image"))
-                    continue
-                emit(t, nav.step(rgb, reading_at.speed, reading_at.pose, t))
-    except BaseException:
-        writer.close(keep=False)
-        raise
-    writer.close()
+    with atomic_output(out) as tmp:
+        writer = _McapOut(tmp, ("cmd", "status"), msgs)
+        try:
+            for topic, _, msg in _read(bag):
+                if topic == TOPICS["odom"]:
+                    reading = odometry(msg)
+                    odom.add(reading)
+                    odom_frame = reading.frame
+                elif topic == TOPICS["goal"]:
+                    try:
+                        nav.set_goal(pose_to_goal(msg))
+                        summary.episodes += 1
+                    except ValueError:
+                        pass  # the navigator now has no goal: its steps stop with the reason
+                elif topic == TOPICS["route"]:
+                    try:
+                        nav.set_route(path_to_route(msg, odom_frame))
+                    except ValueError:
+                        pass  # rejected routes make the navigator stop until a valid one arrives
+                else:
+                    t = stamp_seconds(msg.header)
+                    try:
+                        rgb = (compressed_to_rgb if hasattr(msg, "format") else image_to_rgb)(msg, size)
+                    except MessageError as err:
+                        emit(t, Command(0.0, 0.0, 0.0, Status.INVALID_INPUT, str(err)))
+                        continue
+                    reading_at = odom.at(t)
+                    if reading_at is None:
+                        emit(
+                            t,
+                            Command(0.0, 0.0, 0.0, Status.INVALID_INPUT, "odom: none at or before the image"),
+                        )
+                        continue
+                    emit(t, nav.step(rgb, reading_at.speed, reading_at.pose, t))
+        finally:
+            writer.close()
     return summary
 
 

@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from compass.eval.config import EvalCfg
+from compass.files import save_figure, write_atomic
 
 MODEL_ORDER = ("base", "specialist", "scratch", "generalist-physical", "generalist-onehot")
 MODEL_LABELS = {
@@ -143,8 +144,7 @@ def bar_plots(
         handles, labels = axes[0][0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="upper center", ncol=len(models), fontsize=8, frameon=False)
         fig.tight_layout(rect=(0, 0, 1, 0.9))  # the legend sits above the panels, not on a bar
-        path = out_dir / f"{metric}.png"
-        fig.savefig(path, dpi=110)
+        path = save_figure(fig, out_dir / f"{metric}.png")
         plt.close(fig)
         paths.append(path)
     return paths
@@ -168,8 +168,9 @@ def write_benchmark(
     out_dir.mkdir(parents=True, exist_ok=True)
     cells = collect(results_dir)
     straight = collect(results_dir / "straight") if (results_dir / "straight").is_dir() else []
-    (out_dir / "results.json").write_text(
-        json.dumps([*cells, *({**c, "task": "straight"} for c in straight)], indent=1)
+    write_atomic(
+        out_dir / "results.json",
+        json.dumps([*cells, *({**c, "task": "straight"} for c in straight)], indent=1),
     )
     table = out_dir / "table.md"
     text = "## Default task: routes planned on the building's map (SR %, WTT)\n\n"
@@ -191,8 +192,7 @@ def write_benchmark(
             text += f"\nSR by whether the straight line to the goal is clear (pooled):\n\n{body}\n"
         (out_dir / "straight").mkdir(exist_ok=True)
         bar_plots(straight, sscenes, embodiments, out_dir / "straight")
-    table.write_text(text)
-    return table
+    return write_atomic(table, text)  # last: its presence marks the report as written
 
 
 def result_file(results_dir: Path, model: str, embodiment: str) -> Path:
@@ -231,8 +231,7 @@ def write_summary(results_dir: Path, out: Path, preset: str, cfg: EvalCfg) -> Pa
             "|---|---|" + "---|" * (len(scenes) + 1),
         ]
         lines += _summary_rows(results_dir / "straight", cfg.embodiments, scenes, [])
-    out.write_text("\n".join(lines) + "\n")
-    return out
+    return write_atomic(out, "\n".join(lines) + "\n")
 
 
 def _summary_rows(
@@ -309,5 +308,4 @@ def write_ablation_table(
         overall = sum(have) / len(have) if have else None
         lines.append(f"| {label} | " + " | ".join(_pct(m) for m in means) + f" | {_pct(overall)} |")
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines) + "\n")
-    return out
+    return write_atomic(out, "\n".join(lines) + "\n")

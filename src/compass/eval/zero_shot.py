@@ -21,6 +21,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from compass.files import save_figure, write_atomic
+
 KIND_LABELS = {"physical": "physical e", "onehot": "one-hot e (nearest slot)"}
 
 
@@ -139,13 +141,12 @@ def write_zero_shot_report(
                 records.append({"robot": row.robot, "model": model, "bodies": n, "mean_sr": v.sr, "se": v.se})
     lines += _goal_lines(rows, stat, max(counts))
     out_dir.mkdir(parents=True, exist_ok=True)
-    table = out_dir / "table.md"
-    table.write_text("\n".join(lines) + "\n")
-    (out_dir / "results.json").write_text(
-        json.dumps({"scenes": scenes, "trials": trials, "rows": records}, indent=2) + "\n"
+    write_atomic(
+        out_dir / "results.json",
+        json.dumps({"scenes": scenes, "trials": trials, "rows": records}, indent=2) + "\n",
     )
     _curve(out_dir / "curve.png", rows, stat, counts)
-    return table
+    return write_atomic(out_dir / "table.md", "\n".join(lines) + "\n")  # last: the stage's done mark
 
 
 def _curve(path: Path, rows: list[ZeroShotRow], stat: Stat, counts: list[int]) -> None:
@@ -188,5 +189,5 @@ def _curve(path: Path, rows: list[ZeroShotRow], stat: Stat, counts: list[int]) -
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)

@@ -96,7 +96,8 @@ def _write_table(cfg: PipelineCfg, root: Path) -> Path:
         ("KL, all data (default)", {e: eval_path(root, "generalist-physical", e) for e in robots})
     ]
     distill_rows += [
-        (DISTILL_ABLATION_LABELS[v], {e: _gen_result(root, v, e) for e in robots}) for v in DISTILL_ABLATIONS
+        (DISTILL_ABLATION_LABELS[v], {e: _gen_result(root, v, e) for e in robots})
+        for v in cfg.distill_ablations
     ]
     out = root / "ablations" / "table.md"
     return write_ablation_table(out, list(cfg.eval.scenes), cfg.eval.trials, robot, rl_rows, distill_rows)

@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
+from compass.files import save_figure
 from compass.models.world_model import BaseNavigator
 from compass.sim.semantics import PALETTE
 
@@ -65,8 +66,7 @@ def write_figures(model: BaseNavigator, data: SequenceData, out_dir: Path, conte
             if k == 0:
                 ax.set_title(title, fontsize=7, loc="left")
     fig.tight_layout()
-    path = Path(out_dir) / "world_model.png"
-    fig.savefig(path, dpi=110)
+    path = save_figure(fig, Path(out_dir) / "world_model.png")
     plt.close(fig)
     model.train()
     return path
