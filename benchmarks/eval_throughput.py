@@ -16,13 +16,13 @@ import time
 
 from compass.eval.evaluate import evaluate_scene
 from compass.policies.closed_loop import policy_factory
-from compass.presets import get_preset
+from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="runs/standard/il")
-    parser.add_argument("--preset", default="standard")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     parser.add_argument("--embodiments", default="h1,spot")
     parser.add_argument(
         "--scenes", default=None, help="comma list (default: the preset's, held out included)"

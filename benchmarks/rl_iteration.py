@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from compass.presets import get_preset
+from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 from compass.train.residual_rl import train_residual
 
 
@@ -101,7 +101,7 @@ def _random_bodies(preset: str, n: int) -> list[Path]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", default="runs/standard/il")
-    parser.add_argument("--preset", default="standard")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     parser.add_argument("--embodiment", default="h1")
     parser.add_argument("--pools", default="4,1", help="depth-critic pooling factors to time")
     parser.add_argument("--iterations", type=int, default=4)

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from compass import jobs, threads
 from compass.eval.cells import Cell, evaluate_cells
-from compass.presets import get_preset
+from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 
 
 def _files(folder: Path) -> dict[str, str]:
@@ -114,7 +114,7 @@ def bench_rl(args: argparse.Namespace) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="runs/standard/il", help="a base run folder (stage 1)")
-    parser.add_argument("--preset", default="standard")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     parser.add_argument("--what", default="eval,rl")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--embodiments", default="carter,h1")

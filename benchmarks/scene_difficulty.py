@@ -19,7 +19,7 @@ import argparse
 import json
 
 from compass.sim.env import NavVecEnv
-from compass.sim.scenes import EVAL_FAMILIES
+from compass.sim.scenes import EVAL_FAMILIES, HELD_OUT_FAMILIES
 from compass.sim.simcfg import SimCfg
 
 
@@ -72,7 +72,7 @@ def main() -> None:
         default=None,
         help="draw tasks as training does (SimCfg.blocked_share, e.g. 0.5; default: as they come)",
     )
-    parser.add_argument("--families", default=",".join((*EVAL_FAMILIES, "hospital")))
+    parser.add_argument("--families", default=",".join((*EVAL_FAMILIES, *HELD_OUT_FAMILIES)))
     parser.add_argument("--embodiments", default="carter,h1,g1,spot,digit")
     args = parser.parse_args()
     for family in args.families.split(","):

@@ -21,8 +21,9 @@ import pytest
 import compass.pipeline.stages as stages
 from compass.cli import main
 from compass.eval.benchmark import MODEL_LABELS
+from compass.pipeline.runner import stage_names
 from compass.policies.runs import latest_checkpoint, read_meta
-from compass.presets import get_preset
+from compass.presets import DISTILL_ABLATION_LABELS, DISTILL_ABLATIONS, get_preset
 
 CFG = get_preset("quick")
 SCENES = [*CFG.eval.scenes, *CFG.eval.held_out_scenes]
@@ -56,6 +57,16 @@ def _hashes(root: Path) -> dict[str, str]:
     }
 
 
+def _states(root: Path) -> dict[str, str]:
+    """What the last ``compass pipeline`` call did to each stage (``last_run.json``)."""
+    return json.loads((root / "last_run.json").read_text())["stages"]
+
+
+def _only(ran: str, root: Path) -> None:
+    """The last call ran stage ``ran`` and skipped every other stage, as done before."""
+    assert _states(root) == {n: "ran" if n == ran else "skipped" for n in stage_names()}
+
+
 def _trials(path: Path) -> list[dict[str, str]]:
     with path.open(newline="") as f:
         return list(csv.DictReader(f))
@@ -69,6 +80,8 @@ class QuickRun:
     """Exit status, stdout and stderr of the run killed in its rl stage."""
     after_kill: dict[str, str]
     """``_hashes(root)`` after the kill."""
+    killed_states: dict[str, str]
+    """``last_run.json``'s stages after the kill."""
     resumed: tuple[int, str, str]
     """Exit status, stdout and stderr of the resumed run."""
 
@@ -88,7 +101,7 @@ def quick_run(tmp_path_factory: pytest.TempPathFactory) -> QuickRun:
         first = _pipeline(top)
     root = top / "quick"
     after_kill = _hashes(root)
-    return QuickRun(root, first, after_kill, _pipeline(top, *WORKERS))
+    return QuickRun(root, first, after_kill, _states(root), _pipeline(top, *WORKERS))
 
 
 @pytest.fixture
@@ -101,6 +114,7 @@ def run_copy(quick_run: QuickRun, tmp_path: Path) -> Path:
 def test_a_killed_stage_exits_2_and_keeps_the_stages_before_it(quick_run):
     code, _, err = quick_run.killed
     assert code == 2 and "interrupted" in err
+    assert quick_run.killed_states == {"demos": "ran", "il": "ran", "eval_base": "ran", "rl": "running"}
     files = quick_run.after_kill
     assert any(f.startswith("demos/") for f in files) and "il/latest" in files
     assert {f"results/base_{emb}.json" for emb in CFG.eval.embodiments} <= set(files)
@@ -110,11 +124,13 @@ def test_a_killed_stage_exits_2_and_keeps_the_stages_before_it(quick_run):
 
 
 def test_the_resumed_run_keeps_finished_stages_and_continues_the_killed_one(quick_run):
-    code, out, _ = quick_run.resumed
+    code, _, _ = quick_run.resumed
     assert code == 0
-    for stage in ("demos", "il", "eval_base"):
-        assert f"{stage}: done, skipping" in out
-    assert "rl: running" in out
+    names = stage_names()
+    main = names[: names.index("videos") + 1]  # the opt-in stages are off: skipped as done
+    assert _states(quick_run.root) == {
+        n: "skipped" if n in ("demos", "il", "eval_base") or n not in main else "ran" for n in names
+    }
     # what the killed run wrote is kept byte for byte: the demos, the base, its evaluation and
     # the specialist's first checkpoint
     now = _hashes(quick_run.root)
@@ -199,10 +215,11 @@ def test_videos_figures_and_stage_timings_are_written(quick_run):
 def test_a_rerun_skips_every_stage_and_changes_no_file(run_copy):
     root = run_copy / "quick"
     before = _hashes(root)
-    code, out, _ = _pipeline(run_copy)
-    assert code == 0 and out.count("done, skipping") == 11 and "running" not in out
+    code, _, _ = _pipeline(run_copy)
+    assert code == 0 and _states(root) == dict.fromkeys(stage_names(), "skipped")
     after = _hashes(root)
     plots = {f for f in before if f.endswith(".png") and f.startswith("benchmark/")}  # redrawn
+    plots.add("last_run.json")  # what this call did
     assert {f: h for f, h in after.items() if f not in plots} == {
         f: h for f, h in before.items() if f not in plots
     }
@@ -213,9 +230,9 @@ def test_force_redoes_that_stage_only(run_copy):
     before = _hashes(root)
     redone = sorted(root.glob("generalist_*/checkpoints/*/*.safetensors"))
     mtimes = {p: p.stat().st_mtime_ns for p in redone}
-    code, out, _ = _pipeline(run_copy, "--force", "distill")
-    assert code == 0 and "distill: running" in out and "record: done, skipping" in out
-    assert "eval_generalist: done, skipping" in out and "il: done, skipping" in out
+    code, _, _ = _pipeline(run_copy, "--force", "distill")
+    assert code == 0
+    _only("distill", root)  # its evaluation is kept: the retrained weights are the same
     assert mtimes and all(p.stat().st_mtime_ns != t for p, t in mtimes.items())  # trained again ...
     after = _hashes(root)
     for f in (
@@ -226,7 +243,8 @@ def test_force_redoes_that_stage_only(run_copy):
         assert after[f] == before[f], f  # ... to the same weights (seeded); the rest untouched
 
     def others(hashes: dict[str, str]) -> dict[str, str]:  # outside the redone stage's folders
-        return {f: h for f, h in hashes.items() if f != "timings.json" and not f.startswith("generalist_")}
+        skip = ("timings.json", "last_run.json")
+        return {f: h for f, h in hashes.items() if f not in skip and not f.startswith("generalist_")}
 
     assert others(after) == others(before)
 
@@ -237,16 +255,19 @@ def test_force_on_an_evaluation_stage_evaluates_again_to_the_same_numbers(run_co
         (root / "results" / "straight").glob("specialist_*")
     )
     before = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in results}
-    code, out, _ = _pipeline(run_copy, "--force", "eval_specialists", *WORKERS)  # as the run did
-    assert code == 0 and "eval_specialists: running" in out and "record: done, skipping" in out
+    code, _, _ = _pipeline(run_copy, "--force", "eval_specialists", *WORKERS)  # as the run did
+    assert code == 0
+    _only("eval_specialists", root)
     for p, (mtime, data) in before.items():
         assert p.stat().st_mtime_ns != mtime and p.read_bytes() == data, p  # rewritten, same bytes
 
 
 def test_compass_benchmark_reuses_the_evaluated_cells_and_writes_the_report_elsewhere(run_copy):
     root, report = run_copy / "quick", run_copy / "report"
-    code, out, _ = _main(["benchmark", "--preset", "quick", "--runs", str(root), "--out", str(report)])
-    assert code == 0 and "benchmark: eval" not in out  # every cell was there already
+    cells = sorted((root / "results").rglob("*.json"))
+    mtimes = {p: p.stat().st_mtime_ns for p in cells}
+    code, _, _ = _main(["benchmark", "--preset", "quick", "--runs", str(root), "--out", str(report)])
+    assert code == 0 and cells and {p: p.stat().st_mtime_ns for p in cells} == mtimes  # none evaluated again
     for name in ("table.md", "results.json"):
         assert (report / name).read_text() == (root / "benchmark" / name).read_text()
     assert (report / "base_h1.csv").read_bytes() == (root / "results" / "base_h1.csv").read_bytes()
@@ -257,22 +278,28 @@ def test_compass_benchmark_reuses_the_evaluated_cells_and_writes_the_report_else
 
 def test_the_ablations_stage_trains_and_evaluates_each_variant(run_copy):
     root = run_copy / "quick"
-    code, out, _ = _pipeline(run_copy, "--ablations", *WORKERS)
-    assert code == 0 and "ablations: running" in out and out.count("done, skipping") == 10
+    code, _, _ = _pipeline(run_copy, "--ablations", *WORKERS)
+    assert code == 0
+    _only("ablations", root)
     results = root / "ablations" / "results"
-    for name in [f"rl-{v}_h1" for v in CFG.rl_ablations] + [f"gen-{v}_h1" for v in CFG.distill_ablations]:
-        cells = json.loads((results / f"{name}.json").read_text())["results"]
+    table = (root / "ablations" / "table.md").read_text().splitlines()
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in table if line.startswith("| ")}
+    for variant, name in [(v.replace("_", " "), f"rl-{v}_h1") for v in CFG.rl_ablations]:
+        report = json.loads((results / f"{name}.json").read_text())
+        cells = report["results"]
         assert [c["scene"] for c in cells] == list(CFG.eval.scenes), name  # every cell measured
-        assert all(0.0 <= c["sr"] <= 1.0 for c in cells)
-    table = (root / "ablations" / "table.md").read_text()
-    for label in (
-        "curriculum",
-        "depth critic",
-        "warehouse only",
-        "MSE on the mean",
-        "successful episodes only",
-    ):
-        assert label in table
+        assert all(c["trials"] == CFG.eval.trials for c in cells), name
+        # the table's row shows this file's SRs (the table is built from the files, not from memory)
+        srs = [f"{100 * c['sr']:.1f}" for c in cells]
+        mean = f"{100 * sum(c['sr'] for c in cells) / len(cells):.1f}"
+        assert rows[variant] == f"| {variant} | " + " | ".join(srs) + f" | {mean} |"
+    for v in CFG.distill_ablations:
+        cells = json.loads((results / f"gen-{v}_h1.json").read_text())["results"]
+        assert [c["scene"] for c in cells] == list(CFG.eval.scenes), v
+    assert {DISTILL_ABLATION_LABELS[v] for v in CFG.distill_ablations} <= set(rows)
+    assert not {
+        DISTILL_ABLATION_LABELS[v] for v in set(DISTILL_ABLATIONS) - set(CFG.distill_ablations)
+    } & set(rows)
     meta = read_meta(latest_checkpoint(root / "ablations" / "rl_warehouse_only"))
     assert meta["config"]["scene"] == "warehouse_mix" and meta["step"] == CFG.rl.iterations
 
@@ -283,8 +310,9 @@ def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_cop
     from compass.sim.embodiments import get_embodiment, load_embodiment
 
     root, zs = run_copy / "quick", CFG.zero_shot_cfg
-    code, out, _ = _pipeline(run_copy, "--zero-shot")  # in-process: 14 s less than starting Ray
-    assert code == 0 and "zero_shot: running" in out and out.count("done, skipping") == 10
+    code, _, _ = _pipeline(run_copy, "--zero-shot")  # in-process: 14 s less than starting Ray
+    assert code == 0
+    _only("zero_shot", root)
     z = root / "zero_shot"
     bodies = sorted((z / "bodies").glob("*.yaml"))
     assert len(bodies) == max(zs.bodies)

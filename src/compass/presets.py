@@ -130,6 +130,10 @@ PRESETS: dict[str, PipelineCfg] = {
 }
 
 
+DEFAULT_PRESET = "standard"
+"""The preset ``compass pipeline``, ``make pipeline`` and the benchmark scripts use unless told."""
+
+
 def get_preset(name: str) -> PipelineCfg:
     """The named preset."""
     if name not in PRESETS:

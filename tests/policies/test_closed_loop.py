@@ -26,3 +26,30 @@ def test_base_policy_runs_in_closed_loop(tiny_base_run, open_scene):
     assert res.fall_rate == sum(r["fall"] for r in records) / 3
     assert abs(res.sr + res.collision_rate + res.fall_rate + res.timeout_rate - 1.0) < 1e-9
     assert all(r["travel_time"] > 0 for r in records)
+
+
+def test_a_specialist_records_the_command_it_drives_with_and_its_p_hat(tiny_specialist_run):
+    """``act_recorded`` (specialist datasets) gives ``act``'s command; p_hat = [p_t, goal heading]."""
+    import torch
+
+    from compass.policies.closed_loop import SpecialistPolicy
+    from compass.policies.compose import compose, residual_input
+    from compass.policies.loading import load_specialist
+    from tests.conftest import make_env
+
+    spec = load_specialist(tiny_specialist_run)
+    env = make_env("office", "h1", n=3, camera=spec.camera)
+    obs, _ = env.reset()
+    driving, recording = SpecialistPolicy(spec, 3), SpecialistPolicy(spec, 3)
+    base = BasePolicy(spec.base, 3)
+    for _ in range(3):
+        command = driving.act(obs)
+        recorded, p_hat, std = recording.act_recorded(obs)
+        out = base.step(obs)
+        assert torch.equal(recorded, command)
+        assert torch.equal(p_hat, residual_input(out.policy_state, obs["goal_heading"]))
+        assert p_hat.shape == (3, out.policy_state.shape[1] + 2)  # goal heading as (cos, sin)
+        assert std.shape == (3, 3) and bool((std > 0).all())
+        obs, *_ = env.step(command)
+    env.close()
+    assert not torch.equal(command, compose(out.action, torch.zeros_like(command), spec.cfg.residual))

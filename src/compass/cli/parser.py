@@ -15,7 +15,7 @@ from typing import NoReturn
 from compass import __version__, threads
 from compass.cli import commands as handlers
 from compass.files import VIDEO_SUFFIXES
-from compass.presets import PRESETS
+from compass.presets import DEFAULT_PRESET, PRESETS
 from compass.sim.bodies import KINDS
 from compass.sim.scenes import EVAL_FAMILIES
 from compass.sim.simcfg import ROUTE_KINDS
@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     bodies.set_defaults(handler=handlers.cmd_sim_bodies)
 
     pipeline = commands.add_parser("pipeline", help="run the COMPASS workflow with stage checkpoints")
-    pipeline.add_argument("--preset", choices=tuple(PRESETS), default="standard")
+    pipeline.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     pipeline.add_argument("--root", type=_out_dir, default=None, help="output folder (default runs/<preset>)")
     pipeline.add_argument("--force", default=None, help="redo this stage (later stages keep their outputs)")
     pipeline.add_argument(
@@ -232,7 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser(
         "benchmark", help="evaluate base, specialists and generalists; Table 1 report"
     )
-    bench.add_argument("--preset", choices=tuple(PRESETS), default="standard")
+    bench.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     bench.add_argument("--runs", default=None, help="a pipeline run folder (default runs/<preset>)")
     bench.add_argument("--out", type=_out_dir, default="results", help="report folder")
     bench.add_argument("--trials", type=_count(1), default=None, help="override the preset's trials per cell")
@@ -269,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="demonstrations: an .h5 file, or a folder of shards (runs/<preset>/demos)",
     )
     il.add_argument("--out", required=True, type=_out_dir, help="run folder (resumed if it has checkpoints)")
-    il.add_argument("--preset", choices=tuple(PRESETS), default="standard")
+    il.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     il.add_argument("--steps", type=_count(1), default=None, help="override the preset's step count")
     il.set_defaults(handler=handlers.cmd_train_il)
 
@@ -277,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--embodiment", required=True, help="robot to specialise for")
     rl.add_argument("--base", required=True, help="base-policy run folder (stage 1)")
     rl.add_argument("--out", required=True, type=_out_dir, help="run folder (resumed if it has checkpoints)")
-    rl.add_argument("--preset", choices=tuple(PRESETS), default="standard")
+    rl.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     rl.add_argument("--iterations", type=_count(1), default=None, help="override the preset's PPO iterations")
     rl.add_argument("--scene", default=None, help="scene subset, e.g. warehouse_multi_rack")
     rl.add_argument("--scratch", action="store_true", help="RL from scratch: no base action")

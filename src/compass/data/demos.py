@@ -169,8 +169,7 @@ def _run(
         done = (term | trunc).numpy()
         success = info["success"].numpy()
         buffers.append(step)
-        for i in np.flatnonzero(done).tolist():
-            rows = buffers.pop(i)
+        for i, rows in buffers.ended(done):
             if (success[i] or cfg.keep_failures) and writer.episodes < cfg.episodes:
                 kind = np.uint8(planned[i])
                 writer.append(stack_episode(rows, writer.episodes, route_kind=kind, success=bool(success[i])))

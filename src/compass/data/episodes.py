@@ -9,7 +9,7 @@ cut off on the next open).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +41,14 @@ class EpisodeBuffers:
         """Env ``env``'s rows so far (its episode, when it has just ended); its buffer starts again."""
         rows, self._steps[env] = self._steps[env], []
         return rows
+
+    def ended(self, done: np.ndarray | Any) -> Iterator[tuple[int, list[dict[str, np.ndarray]]]]:
+        """(env, its episode's rows) for each env whose episode just ended (``done`` (N,) true).
+
+        The rollout loop of every recorder: ``append`` the step, then take the ended episodes.
+        """
+        for i in np.flatnonzero(np.asarray(done)).tolist():
+            yield i, self.pop(i)
 
 
 def stack_episode(rows: list[dict[str, np.ndarray]], index: int, **per_episode: Any) -> dict[str, np.ndarray]:

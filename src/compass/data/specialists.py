@@ -17,12 +17,10 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDict
 
 from compass.data.config import SpecialistRecordCfg
 from compass.data.episodes import EpisodeBuffers, EpisodeWriter, Fields, read_validated, stack_episode
-from compass.policies.closed_loop import BasePolicy
-from compass.policies.compose import compose, residual_input
+from compass.policies.closed_loop import SpecialistPolicy
 from compass.policies.loading import load_specialist
 from compass.sim.env import NavVecEnv
 from compass.sim.simcfg import SimCfg
@@ -78,28 +76,19 @@ def record_specialist(
             route=spec.cfg.route,
         )
         env = NavVecEnv(sim)
-        base = BasePolicy(spec.base, env.num_envs)
-        n = env.num_envs
-        buffers = EpisodeBuffers(n)
+        policy = SpecialistPolicy(spec, env.num_envs)
+        buffers = EpisodeBuffers(env.num_envs)
         with torch.inference_mode():
             obs, _ = env.reset()
-            stepped = base.step(obs)
+            policy.reset(torch.ones(env.num_envs, dtype=torch.bool))
             while writer.episodes < cfg.episodes:
-                p_hat = TensorDict(
-                    {"policy": residual_input(stepped.policy_state, obs["goal_heading"])}, batch_size=[n]
-                )
-                residual = spec.actor(p_hat)
-                spec.actor(p_hat, stochastic_output=True)
-                std = spec.actor.output_std
-                action = compose(stepped.action, residual, spec.cfg.residual)
-                step = {"p_hat": p_hat["policy"].numpy(), "action": action.numpy(), "action_std": std.numpy()}
+                action, p_hat, std = policy.act_recorded(obs)
+                step = {"p_hat": p_hat.numpy(), "action": action.numpy(), "action_std": std.numpy()}
                 obs, _, term, trunc, info = env.step(action)
                 dones = term | trunc
-                base.reset(dones)
-                stepped = base.step(obs)
+                policy.reset(dones)
                 buffers.append(step)
-                for i in torch.nonzero(dones).flatten().tolist():
-                    rows = buffers.pop(i)
+                for i, rows in buffers.ended(dones):
                     if writer.episodes < cfg.episodes:
                         success, fall = bool(info["success"][i]), bool(info["fall"][i])
                         writer.append(stack_episode(rows, writer.episodes, success=success, fall=fall))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from compass.sim.scenes import EVAL_FAMILIES
+from compass.sim.scenes import EVAL_FAMILIES, HELD_OUT_FAMILIES
 
 
 @dataclass(frozen=True)
@@ -14,7 +14,7 @@ class EvalCfg:
     trials: int = 64
     num_envs: int = 16
     scenes: tuple[str, ...] = EVAL_FAMILIES
-    held_out_scenes: tuple[str, ...] = ("hospital",)
+    held_out_scenes: tuple[str, ...] = HELD_OUT_FAMILIES
     """Scene families never trained on, reported beside (not in) the mean SR."""
     held_out_trials: int | None = None
     """Trials per held-out cell (None: ``trials``); its long episodes make it the costly column."""

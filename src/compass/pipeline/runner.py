@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import time
 from pathlib import Path
 
 from compass.config import ConfigError, save_yaml
 from compass.eval.benchmark import write_benchmark, write_summary
-from compass.files import merge_json
+from compass.files import merge_json, write_atomic
 from compass.jobs import Workers, resolve
 from compass.pipeline.ablations import ABLATIONS
 from compass.pipeline.stages import MAIN_STAGES, video_path
@@ -29,6 +30,9 @@ def run_pipeline(
 ) -> Path:
     """Run every stage not yet complete; returns the summary file.
 
+    ``<root>/last_run.json`` says what this call did to each stage so far (``skipped``: done
+    before; ``running``, then ``ran``), written as each stage starts and ends: after a kill it
+    names the stage that was running.
     ``workers`` runs each stage's independent jobs (specialists, evaluation cells, datasets,
     generalists, videos) side by side on Ray (``compass.jobs``); None runs them in-process.
     """
@@ -40,6 +44,12 @@ def run_pipeline(
     root.mkdir(parents=True, exist_ok=True)
     save_yaml(cfg, root / "pipeline.yaml")
     timings = {}
+    states: dict[str, str] = {}
+
+    def note(stage: str, state: str) -> None:
+        states[stage] = state
+        write_atomic(root / "last_run.json", json.dumps({"force": force, "stages": states}, indent=2) + "\n")
+
     for i, stage in enumerate(STAGES):
         if stage.name == force:
             for path in stage.outputs(root):
@@ -49,11 +59,14 @@ def run_pipeline(
                     path.unlink()
         if stage.done(cfg, root):
             print(f"[{i + 1}/{len(STAGES)}] {stage.name}: done, skipping")
+            note(stage.name, "skipped")
             continue
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: running")
+        note(stage.name, "running")
         t0 = time.perf_counter()
         stage.run(cfg, root, workers)
         timings[stage.name] = time.perf_counter() - t0
+        note(stage.name, "ran")
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: finished in {timings[stage.name]:.0f} s")
         merge_json(root / "timings.json", {stage.name: round(timings[stage.name], 1)})  # the last run of each
     if timings:

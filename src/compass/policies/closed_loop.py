@@ -105,6 +105,22 @@ class SpecialistPolicy:
         residual = self.actor(TensorDict({"policy": p_hat}, batch_size=[p_hat.shape[0]]))
         return _scatter(compose(out.action, residual, self.residual), ids, self.base.state.h.shape[0])
 
+    @torch.no_grad()
+    def act_recorded(
+        self, obs: Mapping[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``act`` on every env, with what a specialist dataset keeps: (command, p_hat, the actor's std).
+
+        The std is read after a stochastic forward pass of the actor (its sample is not used),
+        as in PPO's rollouts: the spread that distillation's KL matches.
+        """
+        out = self.base.step(obs)
+        p_hat = _p_hat(out, obs, None)
+        td = TensorDict({"policy": p_hat}, batch_size=[p_hat.shape[0]])
+        residual = self.actor(td)
+        self.actor(td, stochastic_output=True)
+        return compose(out.action, residual, self.residual), p_hat, self.actor.output_std
+
 
 class GeneralistPolicy:
     """Frozen base + the distilled generalist on [p_hat, e]: the generalist's mean is the command."""

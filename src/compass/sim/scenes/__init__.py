@@ -12,11 +12,12 @@ ROS ``map_server`` maps load in ``compass.sim.rosmap``.
 """
 
 from compass.sim.scenes.builder import Scene, SceneBuilder
-from compass.sim.scenes.families import EVAL_FAMILIES, SCENE_FAMILIES, make_scene
+from compass.sim.scenes.families import EVAL_FAMILIES, HELD_OUT_FAMILIES, SCENE_FAMILIES, make_scene
 from compass.sim.scenes.files import MAX_SCENE_SIDE, check_scene_size, load_scene_file, scene_from_dict
 
 __all__ = [
     "EVAL_FAMILIES",
+    "HELD_OUT_FAMILIES",
     "MAX_SCENE_SIDE",
     "SCENE_FAMILIES",
     "Scene",

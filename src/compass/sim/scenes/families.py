@@ -165,6 +165,8 @@ SCENE_FAMILIES: dict[str, Callable[[np.random.Generator], Scene]] = {
 
 EVAL_FAMILIES = ("warehouse_single_rack", "warehouse_multi_rack", "office", "combined")
 """The four evaluation families of the paper's Table 1 (``hospital`` is held out)."""
+HELD_OUT_FAMILIES = ("hospital",)
+"""Families never trained on, evaluated beside (not in) the mean SR."""
 
 
 def make_scene(family: str, rng: np.random.Generator) -> Scene:
