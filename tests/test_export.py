@@ -13,6 +13,7 @@ from compass.config import ConfigError
 from compass.export import export_onnx, write_onnx
 from compass.models.world_model import WorldState
 from compass.policies.steps import build_step, example_inputs
+from compass.sim.simcfg import SimCfg
 
 
 def test_export_graph_interface(tiny_onnx):
@@ -28,6 +29,10 @@ def test_export_graph_interface(tiny_onnx):
         assert ("embedding" in inputs) == (kind == "generalist")
         meta = json.loads({p.key: p.value for p in model.metadata_props}["compass"])
         assert meta["image"] == [32, 48] and meta["embodiment"] == ("carter" if kind == "base" else "h1")
+        # the route layout and rate a deployed model is fed with are the simulator's
+        sim = SimCfg()
+        assert (meta["route_segments"], meta["segment_length_m"]) == (sim.route_segments, sim.segment_length)
+        assert meta["control_hz"] == pytest.approx(1.0 / sim.dt)
 
 
 def test_parity_with_a_large_residual(tiny_runs, tmp_path):

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from compass.interface import FORMAT
+from compass.interface import FORMAT, STEP_OUTPUTS
 from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.sim.route import advance, path_segments, straight_route
 
@@ -372,7 +372,7 @@ class Navigator:
         if self.info.embedding is not None:
             feeds["embedding"] = np.asarray([self.info.embedding], dtype=np.float32)
         action, h, z = self.session.run(
-            ["action", "h_out", "z_out"], {k: v for k, v in feeds.items() if k in self.input_names}
+            list(STEP_OUTPUTS), {k: v for k, v in feeds.items() if k in self.input_names}
         )
         if not (np.isfinite(action).all() and np.isfinite(h).all() and np.isfinite(z).all()):
             self.reset()

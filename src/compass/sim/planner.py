@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from compass.interface import ROUTE_SEGMENTS, SEGMENT_LENGTH_M
 from compass.sim.astar import cost_map, plan_path
 from compass.sim.occupancy import OccupancyMap
 from compass.sim.route import advance, path_segments
@@ -113,7 +114,11 @@ class RoutePlanner:
         return planned
 
     def route(
-        self, pose: np.ndarray, segments: int = 10, seg_length: float = 1.0, env_ids: np.ndarray | None = None
+        self,
+        pose: np.ndarray,
+        segments: int = ROUTE_SEGMENTS,
+        seg_length: float = SEGMENT_LENGTH_M,
+        env_ids: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The rest of each path as (K, S, 4) robot-frame segments and a (K, S) mask.
 

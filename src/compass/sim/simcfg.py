@@ -11,6 +11,7 @@ from typing import Literal
 
 import numpy as np
 
+from compass.interface import CONTROL_HZ, ROUTE_SEGMENTS, SEGMENT_LENGTH_M
 from compass.sim.mapping import check_mismatch
 from compass.sim.rewards import REWARD_TERMS
 
@@ -71,7 +72,7 @@ class SimCfg:
     pool_size: int = 8
     """Scene instances in the world; each episode draws one."""
     camera: CameraCfg = field(default_factory=CameraCfg)
-    dt: float = 0.1
+    dt: float = 1.0 / CONTROL_HZ
     episode_length: int = 256
     substeps: int = 2
     """Collision checks per control step (avoids tunnelling through thin posts)."""
@@ -88,8 +89,9 @@ class SimCfg:
     heading_tolerance: float | None = None
     """If set, success also needs |goal yaw - yaw| below this (radians)."""
     reward_weights: dict[str, float] = field(default_factory=_default_rewards)
-    route_segments: int = 10
-    segment_length: float = 1.0
+    route_segments: int = ROUTE_SEGMENTS
+    """Route segments the policy sees (``compass.interface``: exported models and ``Navigator`` use the same)."""
+    segment_length: float = SEGMENT_LENGTH_M
     route: Literal["planned", "oracle", "straight"] = "planned"
     """``planned`` (default): the rest of an A* path on the building's map (which misses or
     misplaces some movable objects, ``map_mismatch``), on the embodiment's own inflated grid,

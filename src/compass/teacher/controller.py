@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from compass.interface import ROUTE_SEGMENTS, SEGMENT_LENGTH_M
 from compass.sim.env import NavVecEnv
 from compass.sim.locomotion import integrate_pose
 from compass.sim.occupancy import OccupancyMap, traversal_radius
@@ -310,7 +311,9 @@ class Teacher:
             out[i] = to_robot_frame(pts, pose[i])
         return torch.from_numpy(out)
 
-    def planned_route(self, segments: int = 10, seg_length: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    def planned_route(
+        self, segments: int = ROUTE_SEGMENTS, seg_length: float = SEGMENT_LENGTH_M
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """The teacher's own path as a route like the env's: (N, S, 4) robot-frame segments, (N, S) mask."""
         route, mask = self.planner.route(self.env.pose.numpy().astype(np.float64), segments, seg_length)
         return torch.from_numpy(route), torch.from_numpy(mask)
