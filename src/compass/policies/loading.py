@@ -1,9 +1,11 @@
 """``load(run_dir)``: any trained run folder as the models it holds, from its metadata alone.
 
-Every checkpoint's ``meta.json`` says its ``kind`` and carries the config it was trained
-with as plain JSON; loading reads only what builds the networks (the world model's sizes,
-whether the actor is residual, the generalist's input size and embedding), so it needs no
-training config class and no simulator. The residual actor is restored from the actor's
+Every checkpoint's ``meta.json`` says its ``kind`` and holds a small ``spec`` that the
+trainer wrote: only what builds the networks and runs them (``BaseSpec``: the world model's
+sizes; ``SpecialistSpec``: robot, residual or not, route; ``GeneralistSpec``: embedding,
+hidden sizes, input size). Loading reads the spec, so it needs neither the training config
+(also kept, as ``config``, for resume checks and the record) nor a simulator. Runs written
+before specs existed (2026-12-17) are read from their ``config`` instead. The residual actor is restored from the actor's
 half of the specialist's weights (the critic is not needed to act).
 """
 
@@ -40,8 +42,20 @@ def load_base_policy(run_dir: str | Path) -> BaseNavigator:
     return _base(*resolve_checkpoint(run_dir, "base", "train it with `compass train il`"))
 
 
+@dataclass(frozen=True)
+class BaseSpec:
+    """What a base run says about itself: the world model's sizes."""
+
+    model: WorldModelCfg
+
+
 def _base(ckpt: Path, meta: dict[str, Any]) -> BaseNavigator:
-    model = BaseNavigator(from_dict(WorldModelCfg, meta["config"]["model"]))
+    spec = (
+        from_dict(BaseSpec, meta["spec"])
+        if "spec" in meta
+        else BaseSpec(from_dict(WorldModelCfg, meta["config"]["model"]))
+    )
+    model = BaseNavigator(spec.model)
     load_checkpoint(ckpt, model)
     return model.eval()
 
@@ -81,12 +95,15 @@ def load_specialist(run_dir: str | Path) -> Specialist:
 
 
 def _specialist(ckpt: Path, meta: dict[str, Any]) -> Specialist:
-    config: dict[str, Any] = meta["config"]
-    spec = SpecialistSpec(
-        embodiment=str(config["embodiment"]),
-        residual=bool(config.get("residual", True)),
-        route=cast(Literal["planned", "oracle", "straight"], str(config.get("route", "planned"))),
-    )
+    if "spec" in meta:
+        spec = from_dict(SpecialistSpec, meta["spec"])
+    else:  # written before specs: read the training config
+        config: dict[str, Any] = meta["config"]
+        spec = SpecialistSpec(
+            embodiment=str(config["embodiment"]),
+            residual=bool(config.get("residual", True)),
+            route=cast(Literal["planned", "oracle", "straight"], str(config.get("route", "planned"))),
+        )
     base = load_base_policy(meta["base"])
     actor = residual_actor(base, spec.residual)
     load_weights(ckpt, actor, prefix="actor.")
@@ -100,6 +117,8 @@ class GeneralistSpec:
     embedding: str
     """``physical`` or ``onehot``."""
     hidden: tuple[int, ...]
+    input_dim: int
+    """Size of p_hat, its input beside the embedding."""
 
 
 @dataclass
@@ -118,7 +137,13 @@ def load_generalist(run_dir: str | Path) -> LoadedGeneralist:
 
 
 def _generalist(ckpt: Path, meta: dict[str, Any]) -> LoadedGeneralist:
-    spec = GeneralistSpec(str(meta["config"]["embedding"]), tuple(int(h) for h in meta["config"]["hidden"]))
+    if "spec" in meta:
+        spec = from_dict(GeneralistSpec, meta["spec"])
+    else:  # written before specs: read the training config
+        config = meta["config"]
+        spec = GeneralistSpec(
+            str(config["embedding"]), tuple(int(h) for h in config["hidden"]), int(meta["input_dim"])
+        )
     if spec.embedding == "physical" and meta.get("physical_norm") != FEATURE_NORM:
         raise CheckpointError(
             f"{ckpt}: trained on physical embeddings normalised as {meta.get('physical_norm', 'before body ranges')!r}, "
@@ -127,7 +152,7 @@ def _generalist(ckpt: Path, meta: dict[str, Any]) -> LoadedGeneralist:
     trained = list(meta["trained"])
     model = Generalist(
         GeneralistCfg(
-            input_dim=int(meta["input_dim"]),
+            input_dim=spec.input_dim,
             embedding=spec.embedding,
             hidden=spec.hidden,
             trained=len(trained),

@@ -19,7 +19,7 @@ from compass.models.generalist import (
     Generalist,
     gaussian_kl,
 )
-from compass.policies.loading import embedding_for
+from compass.policies.loading import GeneralistSpec, embedding_for
 from compass.policies.runs import latest_checkpoint, read_meta, save_checkpoint, weights_digest
 from compass.progress import progress_bar
 from compass.sim.bodies import FEATURE_NORM
@@ -129,6 +129,7 @@ def train_distill(
         bar.set_postfix(loss=f"{float(loss.detach()):.4f}", refresh=False)
     meta = {
         "kind": "generalist",
+        "spec": to_dict(GeneralistSpec(cfg.embedding, tuple(cfg.hidden), int(p_hat.shape[1]))),
         "config": to_dict(cfg),
         "trained": trained,
         "input_dim": int(p_hat.shape[1]),

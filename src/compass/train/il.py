@@ -21,6 +21,7 @@ from compass import threads
 from compass.config import save_yaml, to_dict
 from compass.data.demos import load_demos
 from compass.models.world_model import BaseNavigator, balanced_kl, semantic_loss
+from compass.policies.loading import BaseSpec
 from compass.policies.runs import latest_checkpoint, load_checkpoint, save_checkpoint
 from compass.progress import progress_bar
 from compass.sim.semantics import NUM_CLASSES
@@ -185,6 +186,7 @@ def train_il(
     )
     meta = {
         "kind": "base",
+        "spec": to_dict(BaseSpec(cfg.model)),
         "config": to_dict(cfg),
         "data": str(data_path),
         "data_attrs": _plain(attrs),

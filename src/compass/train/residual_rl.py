@@ -25,7 +25,7 @@ from compass import threads
 from compass.config import save_yaml, to_dict
 from compass.models.residual import DepthCritic, ResidualActor
 from compass.models.world_model import BaseNavigator
-from compass.policies.loading import load_base_policy, residual_actor
+from compass.policies.loading import SpecialistSpec, load_base_policy, residual_actor
 from compass.policies.runs import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
 from compass.progress import progress_bar
 from compass.sim.simcfg import CameraCfg
@@ -123,6 +123,7 @@ def train_residual(
     holder = ActorCritic(actor, critic)
     meta = {
         "kind": "residual",
+        "spec": to_dict(SpecialistSpec(cfg.embodiment, cfg.residual, cfg.route)),
         "config": to_dict(cfg),
         "base": str(base_ckpt.resolve()),
         "camera": to_dict(camera),
