@@ -11,13 +11,19 @@ import pytest
 
 from compass.config import ConfigError
 from compass.jobs import Job, Workers, ray_installed, resolve, run_jobs
-from tests.conftest import TINY
+from tests.conftest import TINY, TINY_CAMERA
 
 needs_ray = pytest.mark.skipif(not ray_installed(), reason="Ray not installed (pip install -e '.[ray]')")
 
 
 def square(x: int) -> int:
     return x * x
+
+
+def task_name() -> str:
+    import ray
+
+    return str(ray.get_runtime_context().get_task_name())
 
 
 def threads_seen() -> tuple[int, int]:
@@ -75,6 +81,8 @@ def test_ray_jobs_return_in_job_order_with_their_thread_count(tmp_path: Path) ->
     out = run_jobs([Job(f"sq {i}", square, (i,)) for i in range(5)], Workers(2, threads=1))
     assert out == [0, 1, 4, 9, 16]
     assert run_jobs([Job("threads", threads_seen)], Workers(2, threads=1)) == [(1, 1)]
+    # a task is named after its job: the worker's log lines start "(rl h1 pid=...)"
+    assert run_jobs([Job("rl h1", task_name)], Workers(2, threads=1)) == ["rl h1"]
     with pytest.raises(ConfigError, match="no such robot"):  # the job's own error, one line
         run_jobs([Job("bad", refuse, ("robo",)), Job("sq", square, (2,))], Workers(2, threads=1))
     marker = tmp_path / "marker"
@@ -89,7 +97,6 @@ def test_parallel_evaluation_writes_what_the_serial_one_writes(tmp_path: Path, t
     from compass import threads
     from compass.eval.cells import Cell, evaluate_cells
     from compass.presets import get_preset
-    from compass.sim.simcfg import CameraCfg
 
     il = tiny_base_run
     base = get_preset("quick")
@@ -106,7 +113,7 @@ def test_parallel_evaluation_writes_what_the_serial_one_writes(tmp_path: Path, t
             if name == "serial":
                 threads.configure(1)
             cells = [Cell(il, emb, tmp_path / name / f"base_{emb}.json", scenes) for emb in ("carter", "h1")]
-            evaluate_cells(cells, cfg.eval, CameraCfg(32, 48), workers)
+            evaluate_cells(cells, cfg.eval, TINY_CAMERA, workers)
             files[name] = {c.out.name: c.out.read_text() for c in cells}
             files[name] |= {
                 c.out.with_suffix(".csv").name: c.out.with_suffix(".csv").read_text() for c in cells

@@ -18,6 +18,7 @@ every job seeds itself and reads only files written by earlier stages.
 from __future__ import annotations
 
 import importlib.util
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -101,6 +102,8 @@ def start(workers: Workers) -> None:
 
     if ray.is_initialized():
         return
+    # every job's progress bar in the log, not "[repeated 2x across cluster]" and Ray's advice
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     common: dict[str, Any] = {"include_dashboard": False, "logging_level": "WARNING", "log_to_driver": True}
     if workers.address is not None:
         ray.init(address=workers.address, **common)
@@ -153,7 +156,8 @@ def run_jobs(
     threads = workers.job_threads()
     task = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES)(_call)
     t0 = time.perf_counter()
-    refs = [task.remote(job.fn, job.args, threads) for job in jobs]
+    # named after the job, so each line a worker prints starts "(<label> pid=...)"
+    refs = [task.options(name=job.label).remote(job.fn, job.args, threads) for job in jobs]
     index = {ref: i for i, ref in enumerate(refs)}
     results: list[Any] = [None] * len(jobs)
     pending = list(refs)

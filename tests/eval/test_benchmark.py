@@ -102,3 +102,34 @@ def test_the_straight_route_task_gets_its_own_section_cells_and_plots(results, t
     assert "| h1 | X-Mobility-style base | 12.5 | 640 |" in paper
     assert "12.5" not in default and "| office SR | office WTT |" in paper.splitlines()[2]
     assert (out / "straight" / "sr.png").is_file() and (out / "straight" / "wtt.png").is_file()
+
+
+def test_the_summary_has_a_row_per_result_file_with_sr_wtt_and_the_mean_over_main_families(results, tmp_path):
+    from compass.eval.benchmark import write_summary
+    from compass.eval.config import EvalCfg
+
+    cfg = EvalCfg(trials=4, scenes=("office",), held_out_scenes=("warehouse",), embodiments=("h1", "carter"),
+                  straight_trials=0)  # fmt: skip
+    text = write_summary(results, tmp_path / "summary.md", "quick", cfg).read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| h1 ") or line.startswith("| carter ")]
+    # h1 base: office 75 % (WTT 123), held-out warehouse 16.7 % beside, not in, the mean
+    assert rows[0] == "| h1 | base | 75.0 / 123 | 16.7 / 2000 | 75.0 |"
+    assert rows[1] == "| h1 | specialist | 100.0 / 81 | – | 100.0 |"  # no warehouse cell
+    assert rows[2].startswith("| carter | generalist-onehot | 0.0 / – |")  # never succeeded: no WTT
+    assert "straight-route" not in text  # skipped with straight_trials=0
+
+
+def test_the_ablation_table_reads_each_variants_file_and_dashes_a_missing_one(results, tmp_path):
+    from compass.eval.benchmark import write_ablation_table
+
+    base, spec = results / "base_h1.json", results / "specialist_h1.json"
+    out = write_ablation_table(
+        tmp_path / "ablations" / "table.md", SCENES, 4, "h1",
+        [("default", base), ("curriculum", spec), ("depth critic", tmp_path / "none.json")],
+        [("KL, all data", {"h1": base}), ("MSE on the mean", {"h1": spec})],
+    )  # fmt: skip
+    lines = out.read_text().splitlines()
+    assert "| default | 75.0 | 16.7 | 45.8 |" in lines  # mean of 3/4 and 1/6
+    assert "| curriculum | 100.0 | – | 100.0 |" in lines  # its one family
+    assert "| depth critic | – | – | – |" in lines  # not run: dashes, not zeros
+    assert "| KL, all data | 45.8 | 45.8 |" in lines and "| MSE on the mean | 100.0 | 100.0 |" in lines

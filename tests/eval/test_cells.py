@@ -8,12 +8,12 @@ from pathlib import Path
 
 from compass.eval.cells import Cell, cell_done, evaluate_cells
 from compass.eval.config import EvalCfg
-from compass.sim.simcfg import CameraCfg
+from tests.conftest import TINY_CAMERA
 
 
 def test_evaluate_cells_adds_only_missing_scenes(tmp_path: Path, tiny_base_run: Path) -> None:
     cfg = EvalCfg(trials=2, num_envs=2, scenes=("office",), held_out_scenes=())
-    camera = CameraCfg(32, 48)  # the tiny base's camera
+    camera = TINY_CAMERA  # the tiny base's camera
     out = tmp_path / "results" / "base_h1.json"
     evaluate_cells([Cell(tiny_base_run, "h1", out, tuple(cfg.all_scenes))], cfg, camera)
     first = json.loads(out.read_text())["results"]

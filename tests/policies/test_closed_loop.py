@@ -53,3 +53,15 @@ def test_a_specialist_records_the_command_it_drives_with_and_its_p_hat(tiny_spec
         obs, *_ = env.step(command)
     env.close()
     assert not torch.equal(command, compose(out.action, torch.zeros_like(command), spec.cfg.residual))
+
+
+def test_the_command_is_base_plus_residual_or_the_residual_alone_from_scratch():
+    import torch
+
+    from compass.policies.compose import compose, residual_input
+
+    base, res = torch.tensor([[0.5, 0.0, 0.1]]), torch.tensor([[-0.2, 0.1, 0.3]])
+    assert torch.allclose(compose(base, res), torch.tensor([[0.3, 0.1, 0.4]]))
+    assert torch.equal(compose(base, res, residual=False), res)
+    p = residual_input(torch.ones(2, 4), torch.tensor([[1.0, 0.0], [0.0, -1.0]]))
+    assert p.shape == (2, 6) and torch.equal(p[:, 4:], torch.tensor([[1.0, 0.0], [0.0, -1.0]]))

@@ -206,3 +206,27 @@ def test_bad_routes_stop_the_robot_until_a_valid_one(echo_model, route, words):
         nav.set_route(route)
     nav.set_goal((3.0, 0.0, 0.0))
     assert nav.step(RGB, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.4).ok
+
+
+def test_the_simulators_batched_straight_route_equals_the_runtimes(open_scene):
+    """The env's straight route (torch, batched) and ``sim.route.straight_route`` (NumPy, the runtime's) agree."""
+    env = make_env(open_scene, n=1)
+    g = np.random.default_rng(3)
+    pose = np.concatenate([g.uniform(0, 12, (64, 2)), g.uniform(-math.pi, math.pi, (64, 1))], 1)
+    goal = np.concatenate([g.uniform(0, 12, (64, 2)), np.zeros((64, 1))], 1)
+    goal[0, :2] = pose[0, :2]  # at the goal: an empty route
+    goal[1, :2] = pose[1, :2] + [30.0, 0.0]  # farther than the route reaches
+    route, mask = env.straight_route(
+        torch.tensor(pose, dtype=torch.float32), torch.tensor(goal, dtype=torch.float32)
+    )
+    for i in range(len(pose)):
+        want_route, want_mask = sim_route.straight_route(
+            pose[i].astype(np.float32),
+            goal[i].astype(np.float32),
+            env.cfg.route_segments,
+            env.cfg.segment_length,
+        )
+        np.testing.assert_array_equal(mask[i].numpy(), want_mask)
+        np.testing.assert_allclose(route[i].numpy(), want_route, atol=1e-5)
+    assert not mask[0].any() and mask[1].all()
+    env.close()

@@ -322,7 +322,11 @@ class NavVecEnv:
 
     # ------------------------------------------------------------------ observations
     def straight_route(self, pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Straight-line route in the robot frame: (K, S, 4) segments and (K, S) mask."""
+        """Straight-line route in the robot frame: (K, S, 4) segments and (K, S) mask.
+
+        The batched twin of ``compass.sim.route.straight_route`` (NumPy, one robot: the
+        runtime's fallback); the two are tested equal.
+        """
         delta = goal[:, :2] - pose[:, :2]
         c, s = torch.cos(pose[:, 2]), torch.sin(pose[:, 2])
         local = torch.stack([c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]], 1)
