@@ -128,6 +128,10 @@ def _blocker(tmp: Path) -> Path:
     return path
 
 
+def _train_rl(base: Path | str, out: Path, *extra: str, robot: str = "h1") -> list[str]:
+    return ["train", "rl", "--embodiment", robot, "--base", str(base), "--out", str(out), *extra]
+
+
 def _demos_record(tmp: Path, out: Path | str, *extra: str) -> list[str]:
     return ["demos", "record", "--out", str(out), "--episodes", "2", "--num-envs", "1", *extra]
 
@@ -217,46 +221,17 @@ CASES = [
     Case("view-height-0", lambda t: _view(t, "--height", "0"), "--height"),
     Case(
         "rl-iterations-0",
-        lambda t: [
-            "train",
-            "rl",
-            "--embodiment",
-            "h1",
-            "--base",
-            "b",
-            "--out",
-            str(t / "o"),
-            "--iterations",
-            "0",
-        ],
+        lambda t: _train_rl("b", t / "o", "--iterations", "0"),
         "--iterations",
     ),
     Case(
         "rl-no-base",
-        lambda t: [
-            "train",
-            "rl",
-            "--embodiment",
-            "h1",
-            "--base",
-            str(t / "none"),
-            "--out",
-            str(t / "out" / "rl"),
-        ],
+        lambda t: _train_rl(t / "none", t / "out" / "rl"),
         "no checkpoint",
     ),
     Case(
         "rl-bad-robot",
-        lambda t: [
-            "train",
-            "rl",
-            "--embodiment",
-            _robot(t, height=0.0),
-            "--base",
-            _checkpoint(t, "good"),
-            "--out",
-            str(t / "out" / "rl"),
-        ],
+        lambda t: _train_rl(_checkpoint(t, "good"), t / "out" / "rl", robot=_robot(t, height=0.0)),
         "height",
     ),  # fmt: skip
     Case(
@@ -266,18 +241,7 @@ CASES = [
     ),
     Case(
         "rl-unknown-set",
-        lambda t: [
-            "train",
-            "rl",
-            "--embodiment",
-            "h1",
-            "--base",
-            str(t),
-            "--out",
-            str(t / "o"),
-            "--set",
-            "lr=1",
-        ],
+        lambda t: _train_rl(t, t / "o", "--set", "lr=1"),
         "lr",
     ),
     # output paths
