@@ -16,7 +16,11 @@ from compass.policies.steps import build_step, example_inputs
 from compass.sim.simcfg import SimCfg
 
 
-def test_export_graph_interface(tiny_onnx):
+def test_export_graph_interface(tiny_onnx, tiny_demos):
+    import h5py
+
+    with h5py.File(tiny_demos) as f:
+        route_width = int(f["route"].shape[1])  # (frames, segments, 4) as the simulator recorded it
     for kind, path in tiny_onnx.items():
         model = onnx.load(str(path))
         assert max(o.version for o in model.opset_import if o.domain in ("", "ai.onnx")) >= 17
@@ -29,10 +33,9 @@ def test_export_graph_interface(tiny_onnx):
         assert ("embedding" in inputs) == (kind == "generalist")
         meta = json.loads({p.key: p.value for p in model.metadata_props}["compass"])
         assert meta["image"] == [32, 48] and meta["embodiment"] == ("carter" if kind == "base" else "h1")
-        # the route layout and rate a deployed model is fed with are the simulator's
-        sim = SimCfg()
-        assert (meta["route_segments"], meta["segment_length_m"]) == (sim.route_segments, sim.segment_length)
-        assert meta["control_hz"] == pytest.approx(1.0 / sim.dt)
+        # the route a deployed model is fed is as wide as the one its base was trained on
+        assert meta["route_segments"] == route_width
+        assert meta["control_hz"] == pytest.approx(1.0 / SimCfg().dt)
 
 
 def test_parity_with_a_large_residual(tiny_runs, tmp_path):

@@ -93,6 +93,9 @@ def _call(fn: Callable[..., Any], args: tuple[Any, ...], threads: int) -> Any:
 
 
 _ray_started_here = False
+os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+"""Every job's progress bar in the log, not "[repeated 2x across cluster]" and Ray's advice
+(Ray reads it when ``ray`` is first imported, which only this module does)."""
 
 
 def start(workers: Workers) -> None:
@@ -102,8 +105,6 @@ def start(workers: Workers) -> None:
 
     if ray.is_initialized():
         return
-    # every job's progress bar in the log, not "[repeated 2x across cluster]" and Ray's advice
-    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     common: dict[str, Any] = {"include_dashboard": False, "logging_level": "WARNING", "log_to_driver": True}
     if workers.address is not None:
         ray.init(address=workers.address, **common)
@@ -154,6 +155,12 @@ def run_jobs(
 
     start(workers)
     threads = workers.job_threads()
+    cpus = ray.cluster_resources().get("CPU", 0)
+    if cpus < threads:  # the job could never be scheduled: Ray would wait for ever
+        raise RuntimeError(
+            f"{stage}: each job asks for {threads} CPUs but the Ray cluster has {cpus:g}; "
+            "pass --workers with fewer threads per job, or a larger cluster"
+        )
     task = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES)(_call)
     t0 = time.perf_counter()
     # named after the job, so each line a worker prints starts "(<label> pid=...)"

@@ -112,7 +112,9 @@ def test_the_summary_has_a_row_per_result_file_with_sr_wtt_and_the_mean_over_mai
                   straight_trials=0)  # fmt: skip
     text = write_summary(results, tmp_path / "summary.md", "quick", cfg).read_text()
     rows = [line for line in text.splitlines() if line.startswith("| h1 ") or line.startswith("| carter ")]
-    # h1 base: office 75 % (WTT 123), held-out warehouse 16.7 % beside, not in, the mean
+    assert (
+        len(rows) == 3
+    )  # one per result file of a listed robot    # h1 base: office 75 % (WTT 123), held-out warehouse 16.7 % beside, not in, the mean
     assert rows[0] == "| h1 | base | 75.0 / 123 | 16.7 / 2000 | 75.0 |"
     assert rows[1] == "| h1 | specialist | 100.0 / 81 | – | 100.0 |"  # no warehouse cell
     assert rows[2].startswith("| carter | generalist-onehot | 0.0 / – |")  # never succeeded: no WTT

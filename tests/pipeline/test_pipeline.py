@@ -62,9 +62,14 @@ def _states(root: Path) -> dict[str, str]:
     return json.loads((root / "last_run.json").read_text())["stages"]
 
 
+OPT_IN = ("ablations", "zero_shot")
+"""Stages the quick preset leaves off (``last_run.json``: ``off``) unless asked for."""
+
+
 def _only(ran: str, root: Path) -> None:
-    """The last call ran stage ``ran`` and skipped every other stage, as done before."""
-    assert _states(root) == {n: "ran" if n == ran else "skipped" for n in stage_names()}
+    """The last call ran stage ``ran`` and skipped every other stage, as done before (opt-in ones: off)."""
+    expect = {n: "off" if n in OPT_IN else "skipped" for n in stage_names()}
+    assert _states(root) == {**expect, ran: "ran"}
 
 
 def _trials(path: Path) -> list[dict[str, str]]:
@@ -114,7 +119,7 @@ def run_copy(quick_run: QuickRun, tmp_path: Path) -> Path:
 def test_a_killed_stage_exits_2_and_keeps_the_stages_before_it(quick_run):
     code, _, err = quick_run.killed
     assert code == 2 and "interrupted" in err
-    assert quick_run.killed_states == {"demos": "ran", "il": "ran", "eval_base": "ran", "rl": "running"}
+    assert quick_run.killed_states == {"demos": "ran", "il": "ran", "eval_base": "ran", "rl": "interrupted"}
     files = quick_run.after_kill
     assert any(f.startswith("demos/") for f in files) and "il/latest" in files
     assert {f"results/base_{emb}.json" for emb in CFG.eval.embodiments} <= set(files)
@@ -126,10 +131,9 @@ def test_a_killed_stage_exits_2_and_keeps_the_stages_before_it(quick_run):
 def test_the_resumed_run_keeps_finished_stages_and_continues_the_killed_one(quick_run):
     code, _, _ = quick_run.resumed
     assert code == 0
-    names = stage_names()
-    main = names[: names.index("videos") + 1]  # the opt-in stages are off: skipped as done
+    before = ("demos", "il", "eval_base")
     assert _states(quick_run.root) == {
-        n: "skipped" if n in ("demos", "il", "eval_base") or n not in main else "ran" for n in names
+        n: "skipped" if n in before else "off" if n in OPT_IN else "ran" for n in stage_names()
     }
     # what the killed run wrote is kept byte for byte: the demos, the base, its evaluation and
     # the specialist's first checkpoint
@@ -216,7 +220,7 @@ def test_a_rerun_skips_every_stage_and_changes_no_file(run_copy):
     root = run_copy / "quick"
     before = _hashes(root)
     code, _, _ = _pipeline(run_copy)
-    assert code == 0 and _states(root) == dict.fromkeys(stage_names(), "skipped")
+    assert code == 0 and _states(root) == {n: "off" if n in OPT_IN else "skipped" for n in stage_names()}
     after = _hashes(root)
     plots = {f for f in before if f.endswith(".png") and f.startswith("benchmark/")}  # redrawn
     plots.add("last_run.json")  # what this call did
@@ -310,7 +314,7 @@ def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_cop
     from compass.sim.embodiments import get_embodiment, load_embodiment
 
     root, zs = run_copy / "quick", CFG.zero_shot_cfg
-    code, _, _ = _pipeline(run_copy, "--zero-shot")  # in-process: 14 s less than starting Ray
+    code, _, _ = _pipeline(run_copy, "--zero-shot")  # in-process
     assert code == 0
     _only("zero_shot", root)
     z = root / "zero_shot"

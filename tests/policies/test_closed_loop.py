@@ -31,6 +31,7 @@ def test_base_policy_runs_in_closed_loop(tiny_base_run, open_scene):
 def test_a_specialist_records_the_command_it_drives_with_and_its_p_hat(tiny_specialist_run):
     """``act_recorded`` (specialist datasets) gives ``act``'s command; p_hat = [p_t, goal heading]."""
     import torch
+    from tensordict import TensorDict
 
     from compass.policies.closed_loop import SpecialistPolicy
     from compass.policies.compose import compose, residual_input
@@ -50,6 +51,8 @@ def test_a_specialist_records_the_command_it_drives_with_and_its_p_hat(tiny_spec
         assert torch.equal(p_hat, residual_input(out.policy_state, obs["goal_heading"]))
         assert p_hat.shape == (3, out.policy_state.shape[1] + 2)  # goal heading as (cos, sin)
         assert std.shape == (3, 3) and bool((std > 0).all())
+        spec.actor(TensorDict({"policy": p_hat}, batch_size=[3]), stochastic_output=True)
+        assert torch.equal(std, spec.actor.output_std)  # the spread of the actor's sampling
         obs, *_ = env.step(command)
     env.close()
     assert not torch.equal(command, compose(out.action, torch.zeros_like(command), spec.cfg.residual))

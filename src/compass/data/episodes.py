@@ -9,7 +9,7 @@ cut off on the next open).
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -42,13 +42,13 @@ class EpisodeBuffers:
         rows, self._steps[env] = self._steps[env], []
         return rows
 
-    def ended(self, done: np.ndarray | Any) -> Iterator[tuple[int, list[dict[str, np.ndarray]]]]:
+    def ended(self, done: np.ndarray | Any) -> list[tuple[int, list[dict[str, np.ndarray]]]]:
         """(env, its episode's rows) for each env whose episode just ended (``done`` (N,) true).
 
-        The rollout loop of every recorder: ``append`` the step, then take the ended episodes.
+        The rollout loop of every recorder: ``append`` the step, then take the ended episodes
+        (all popped here, so a caller that stops early loses none to the next episode).
         """
-        for i in np.flatnonzero(np.asarray(done)).tolist():
-            yield i, self.pop(i)
+        return [(i, self.pop(i)) for i in np.flatnonzero(np.asarray(done)).tolist()]
 
 
 def stack_episode(rows: list[dict[str, np.ndarray]], index: int, **per_episode: Any) -> dict[str, np.ndarray]:

@@ -153,19 +153,33 @@ class _McapOut:
         self.tmp, self.msgs = tmp, msgs
         self.folder = tmp.with_name(tmp.name + ".d")
         self.writer = Writer(self.folder, version=9, storage_plugin=StoragePlugin.MCAP)
-        self.writer.open()
-        self.conns = {k: self.writer.add_connection(TOPICS[k], TYPES[k], typestore=msgs.ts) for k in kinds}
+        try:
+            self.writer.open()
+            self.conns = {
+                k: self.writer.add_connection(TOPICS[k], TYPES[k], typestore=msgs.ts) for k in kinds
+            }
+        except BaseException:
+            self.close(keep=False)
+            raise
 
     def write(self, kind: str, stamp: float, msg: Any) -> None:
         data = self.msgs.ts.serialize_cdr(msg, TYPES[kind])
         self.writer.write(self.conns[kind], int(round(stamp * 1e9)), data)
 
-    def close(self) -> None:
-        """Close the writer and move its ``.mcap`` file onto ``tmp``; the folder is removed."""
+    def close(self, keep: bool = True) -> None:
+        """Close the writer and (``keep``) move its ``.mcap`` file onto ``tmp``; the folder is removed.
+
+        With ``keep=False`` (the recording failed) nothing is moved and a failure to close is
+        ignored, so the recording's own error is the one raised.
+        """
         try:
             self.writer.close()
-            (mcap,) = self.folder.glob("*.mcap")
-            mcap.replace(self.tmp)
+            if keep:
+                (mcap,) = self.folder.glob("*.mcap")
+                mcap.replace(self.tmp)
+        except Exception:
+            if keep:
+                raise
         finally:
             shutil.rmtree(self.folder, ignore_errors=True)
 
@@ -216,7 +230,8 @@ def record_sim_bag(
         bag = _McapOut(
             stack.enter_context(atomic_output(out)), ("image", "odom", "goal", "route", "cmd"), msgs
         )
-        stack.callback(bag.close)  # runs before atomic_output moves (or, on an error, drops) the file
+        # closed before atomic_output moves the file into place (or drops it, on an error)
+        stack.push(lambda kind, err, tb: bag.close(keep=kind is None))
         obs, _ = env.reset()
         policy.reset(torch.ones(1, dtype=torch.bool))
         goal_sent: np.ndarray | None = None
@@ -346,8 +361,10 @@ def replay_bag(
                         )
                         continue
                     emit(t, nav.step(rgb, reading_at.speed, reading_at.pose, t))
-        finally:
-            writer.close()
+        except BaseException:
+            writer.close(keep=False)
+            raise
+        writer.close()
     return summary
 
 

@@ -103,5 +103,7 @@ def _write_table(cfg: PipelineCfg, root: Path) -> Path:
     return write_ablation_table(out, list(cfg.eval.scenes), cfg.eval.trials, robot, rl_rows, distill_rows)
 
 
-ABLATIONS = Stage("ablations", run_ablations, ablations_done, lambda r: [r / "ablations"])
+ABLATIONS = Stage(
+    "ablations", run_ablations, ablations_done, lambda r: [r / "ablations"], lambda cfg: cfg.ablations
+)
 """The opt-in ablations stage (``PipelineCfg.ablations``)."""

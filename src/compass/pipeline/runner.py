@@ -9,7 +9,7 @@ from pathlib import Path
 
 from compass.config import ConfigError, save_yaml
 from compass.eval.benchmark import write_benchmark, write_summary
-from compass.files import merge_json, write_atomic
+from compass.files import atomic_output, merge_json, write_atomic
 from compass.jobs import Workers, resolve
 from compass.pipeline.ablations import ABLATIONS
 from compass.pipeline.stages import MAIN_STAGES, video_path
@@ -30,9 +30,10 @@ def run_pipeline(
 ) -> Path:
     """Run every stage not yet complete; returns the summary file.
 
-    ``<root>/last_run.json`` says what this call did to each stage so far (``skipped``: done
-    before; ``running``, then ``ran``), written as each stage starts and ends: after a kill it
-    names the stage that was running.
+    ``<root>/last_run.json`` says what this call did to each stage so far (``off``: an opt-in
+    stage the preset leaves off; ``skipped``: done before; ``running``, then ``ran``, or
+    ``failed`` / ``interrupted`` when it raised), rewritten as each stage starts and ends;
+    ``running`` after the call ended means the process was killed outright.
     ``workers`` runs each stage's independent jobs (specialists, evaluation cells, datasets,
     generalists, videos) side by side on Ray (``compass.jobs``); None runs them in-process.
     """
@@ -50,6 +51,7 @@ def run_pipeline(
         states[stage] = state
         write_atomic(root / "last_run.json", json.dumps({"force": force, "stages": states}, indent=2) + "\n")
 
+    write_atomic(root / "last_run.json", json.dumps({"force": force, "stages": {}}, indent=2) + "\n")
     for i, stage in enumerate(STAGES):
         if stage.name == force:
             for path in stage.outputs(root):
@@ -57,6 +59,10 @@ def run_pipeline(
                     shutil.rmtree(path)
                 elif path.exists():
                     path.unlink()
+        if not stage.enabled(cfg):
+            print(f"[{i + 1}/{len(STAGES)}] {stage.name}: off (opt-in: --{stage.name.replace('_', '-')})")
+            note(stage.name, "off")
+            continue
         if stage.done(cfg, root):
             print(f"[{i + 1}/{len(STAGES)}] {stage.name}: done, skipping")
             note(stage.name, "skipped")
@@ -64,7 +70,11 @@ def run_pipeline(
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: running")
         note(stage.name, "running")
         t0 = time.perf_counter()
-        stage.run(cfg, root, workers)
+        try:
+            stage.run(cfg, root, workers)
+        except BaseException as err:
+            note(stage.name, "failed" if isinstance(err, Exception) else "interrupted")
+            raise
         timings[stage.name] = time.perf_counter() - t0
         note(stage.name, "ran")
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: finished in {timings[stage.name]:.0f} s")
@@ -92,6 +102,12 @@ def run_pipeline(
     return summary
 
 
+def _copy(src: Path, dst: Path) -> None:
+    """``shutil.copy2`` through ``atomic_output``: the copy appears complete or not at all."""
+    with atomic_output(dst) as tmp:
+        shutil.copy2(src, tmp)
+
+
 BENCHMARK_STAGES = ("eval_base", "eval_specialists", "eval_generalist", "videos")
 
 
@@ -115,14 +131,12 @@ def run_benchmark(
         root / "results", out, cfg.eval.all_scenes, list(cfg.eval.embodiments), list(cfg.eval.scenes)
     )
     for csv_file in (root / "results").glob("*.csv"):
-        shutil.copy2(csv_file, out / csv_file.name)
+        _copy(csv_file, out / csv_file.name)
     for csv_file in (root / "results" / "straight").glob("*.csv"):
-        (out / "straight").mkdir(parents=True, exist_ok=True)
-        shutil.copy2(csv_file, out / "straight" / csv_file.name)
+        _copy(csv_file, out / "straight" / csv_file.name)
     videos = out / "videos"
-    videos.mkdir(parents=True, exist_ok=True)
     for model, emb in cfg.videos:
-        shutil.copy2(video_path(root, model, emb), videos / f"{model}_{emb}.mp4")
+        _copy(video_path(root, model, emb), videos / f"{model}_{emb}.mp4")
     print(table.read_text())
     print(f"wrote {table}, {out / 'results.json'}, plots and per-trial CSVs in {out}, videos in {videos}")
     return table

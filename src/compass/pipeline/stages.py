@@ -38,6 +38,8 @@ class Stage:
     run: Callable[[PipelineCfg, Path, Workers], None]
     done: Callable[[PipelineCfg, Path], bool]
     outputs: Callable[[Path], list[Path]]
+    enabled: Callable[[PipelineCfg], bool] = lambda cfg: True
+    """False for an opt-in stage the preset leaves off (its ``done`` is then True)."""
 
 
 def _demos_path(cfg: PipelineCfg, root: Path) -> Path:

@@ -200,5 +200,5 @@ def zero_shot_done(cfg: PipelineCfg, root: Path) -> bool:
     return all(cell_done(c.out, c.scenes) for c in _cells(cfg, root)) and (_dir(root) / "table.md").is_file()
 
 
-ZERO_SHOT = Stage("zero_shot", run_zero_shot, zero_shot_done, lambda r: [_dir(r)])
+ZERO_SHOT = Stage("zero_shot", run_zero_shot, zero_shot_done, lambda r: [_dir(r)], lambda cfg: cfg.zero_shot)
 """The opt-in zero-shot stage (``PipelineCfg.zero_shot``)."""

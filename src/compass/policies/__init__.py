@@ -3,7 +3,8 @@
 Layers, each importing only those before it (the import-linter contracts in pyproject.toml,
 checked by ``make lint``)::
 
-    sim <- teacher <- models <- policies <- train / data / eval / export <- pipeline <- cli
+    interface <- sim <- teacher <- models <- policies | runtime <- eval | export <- data
+        <- train <- presets <- pipeline <- cli
 
 - ``runs``: run-folder IO (safetensors weights + JSON metadata, written atomically);
 - ``compose``: the residual input p_hat = [p_t, goal heading] and base + residual, used by
