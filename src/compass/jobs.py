@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -105,6 +106,8 @@ def start(workers: Workers) -> None:
 
     if ray.is_initialized():
         return
+    if not sys.stdout.isatty():  # a log file: "(rl h1 pid=...)" without colour codes round it
+        os.environ.setdefault("RAY_COLOR_PREFIX", "0")
     common: dict[str, Any] = {"include_dashboard": False, "logging_level": "WARNING", "log_to_driver": True}
     if workers.address is not None:
         ray.init(address=workers.address, **common)
