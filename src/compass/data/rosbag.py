@@ -141,10 +141,11 @@ class _Messages:
 
 
 class _McapOut:
-    """A rosbag2 writer whose one ``.mcap`` file becomes ``tmp`` when closed.
+    """A rosbag2 writer whose one ``.mcap`` file becomes ``tmp`` when its ``with`` block ends.
 
     ``tmp`` is ``compass.files.atomic_output``'s temporary, so the bag appears at its path
-    complete or not at all; rosbags writes its folder (``<tmp>.d``) beside it meanwhile.
+    complete or not at all; rosbags writes its folder (``<tmp>.d``) beside it meanwhile. A
+    block that raises keeps nothing (``close(keep=False)``), and its error is the one raised.
     """
 
     def __init__(self, tmp: Path, kinds: tuple[str, ...], msgs: _Messages):
@@ -161,6 +162,12 @@ class _McapOut:
         except BaseException:
             self.close(keep=False)
             raise
+
+    def __enter__(self) -> _McapOut:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
+        self.close(keep=kind is None)
 
     def write(self, kind: str, stamp: float, msg: Any) -> None:
         data = self.msgs.ts.serialize_cdr(msg, TYPES[kind])
@@ -225,13 +232,8 @@ def record_sim_bag(
     msgs = _Messages()
     summary = BagSummary(out)
     dt = env.cfg.dt
-    with contextlib.ExitStack() as stack:
-        stack.callback(env.close)
-        bag = _McapOut(
-            stack.enter_context(atomic_output(out)), ("image", "odom", "goal", "route", "cmd"), msgs
-        )
-        # closed before atomic_output moves the file into place (or drops it, on an error)
-        stack.push(lambda kind, err, tb: bag.close(keep=kind is None))
+    kinds = ("image", "odom", "goal", "route", "cmd")
+    with contextlib.closing(env), atomic_output(out) as tmp, _McapOut(tmp, kinds, msgs) as bag:
         obs, _ = env.reset()
         policy.reset(torch.ones(1, dtype=torch.bool))
         goal_sent: np.ndarray | None = None
@@ -327,44 +329,38 @@ def replay_bag(
             key = command.reason.split(":")[0]
             summary.stops[key] = summary.stops.get(key, 0) + 1
 
-    with atomic_output(out) as tmp:
-        writer = _McapOut(tmp, ("cmd", "status"), msgs)
-        try:
-            for topic, _, msg in _read(bag):
-                if topic == TOPICS["odom"]:
-                    reading = odometry(msg)
-                    odom.add(reading)
-                    odom_frame = reading.frame
-                elif topic == TOPICS["goal"]:
-                    try:
-                        nav.set_goal(pose_to_goal(msg))
-                        summary.episodes += 1
-                    except ValueError:
-                        pass  # the navigator now has no goal: its steps stop with the reason
-                elif topic == TOPICS["route"]:
-                    try:
-                        nav.set_route(path_to_route(msg, odom_frame))
-                    except ValueError:
-                        pass  # rejected routes make the navigator stop until a valid one arrives
-                else:
-                    t = stamp_seconds(msg.header)
-                    try:
-                        rgb = (compressed_to_rgb if hasattr(msg, "format") else image_to_rgb)(msg, size)
-                    except MessageError as err:
-                        emit(t, Command(0.0, 0.0, 0.0, Status.INVALID_INPUT, str(err)))
-                        continue
-                    reading_at = odom.at(t)
-                    if reading_at is None:
-                        emit(
-                            t,
-                            Command(0.0, 0.0, 0.0, Status.INVALID_INPUT, "odom: none at or before the image"),
-                        )
-                        continue
-                    emit(t, nav.step(rgb, reading_at.speed, reading_at.pose, t))
-        except BaseException:
-            writer.close(keep=False)
-            raise
-        writer.close()
+    with atomic_output(out) as tmp, _McapOut(tmp, ("cmd", "status"), msgs) as writer:
+        for topic, _, msg in _read(bag):
+            if topic == TOPICS["odom"]:
+                reading = odometry(msg)
+                odom.add(reading)
+                odom_frame = reading.frame
+            elif topic == TOPICS["goal"]:
+                try:
+                    nav.set_goal(pose_to_goal(msg))
+                    summary.episodes += 1
+                except ValueError:
+                    pass  # the navigator now has no goal: its steps stop with the reason
+            elif topic == TOPICS["route"]:
+                try:
+                    nav.set_route(path_to_route(msg, odom_frame))
+                except ValueError:
+                    pass  # rejected routes make the navigator stop until a valid one arrives
+            else:
+                t = stamp_seconds(msg.header)
+                try:
+                    rgb = (compressed_to_rgb if hasattr(msg, "format") else image_to_rgb)(msg, size)
+                except MessageError as err:
+                    emit(t, Command(0.0, 0.0, 0.0, Status.INVALID_INPUT, str(err)))
+                    continue
+                reading_at = odom.at(t)
+                if reading_at is None:
+                    emit(
+                        t,
+                        Command(0.0, 0.0, 0.0, Status.INVALID_INPUT, "odom: none at or before the image"),
+                    )
+                    continue
+                emit(t, nav.step(rgb, reading_at.speed, reading_at.pose, t))
     return summary
 
 

@@ -47,11 +47,13 @@ def run_pipeline(
     timings = {}
     states: dict[str, str] = {}
 
-    def note(stage: str, state: str) -> None:
-        states[stage] = state
+    def note(stage: str | None = None, state: str = "") -> None:
+        """Record ``stage``'s ``state`` (none: just start the file) and rewrite last_run.json."""
+        if stage is not None:
+            states[stage] = state
         write_atomic(root / "last_run.json", json.dumps({"force": force, "stages": states}, indent=2) + "\n")
 
-    write_atomic(root / "last_run.json", json.dumps({"force": force, "stages": {}}, indent=2) + "\n")
+    note()  # a fresh file: nothing of a previous call is left in it
     for i, stage in enumerate(STAGES):
         if stage.name == force:
             for path in stage.outputs(root):

@@ -97,13 +97,19 @@ class SpecialistPolicy:
         """Zero the base's state of envs whose episode (re)starts."""
         self.base.reset(mask)
 
+    def _step(
+        self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None
+    ) -> tuple[torch.Tensor, TensorDict]:
+        """The command of the rows ``ids`` (a_base + a_res) and the actor's input p_hat."""
+        out = self.base.step(obs, ids)
+        p_hat = _p_hat(out, obs, ids)
+        td = TensorDict({"policy": p_hat}, batch_size=[p_hat.shape[0]])
+        return compose(out.action, self.actor(td), self.residual), td
+
     @torch.no_grad()
     def act(self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None = None) -> torch.Tensor:
         """Base command plus the residual computed from p_hat = [p_t, goal heading]."""
-        out = self.base.step(obs, ids)
-        p_hat = _p_hat(out, obs, ids)
-        residual = self.actor(TensorDict({"policy": p_hat}, batch_size=[p_hat.shape[0]]))
-        return _scatter(compose(out.action, residual, self.residual), ids, self.base.state.h.shape[0])
+        return _scatter(self._step(obs, ids)[0], ids, self.base.state.h.shape[0])
 
     @torch.no_grad()
     def act_recorded(
@@ -114,12 +120,9 @@ class SpecialistPolicy:
         The std is read after a stochastic forward pass of the actor (its sample is not used),
         as in PPO's rollouts: the spread that distillation's KL matches.
         """
-        out = self.base.step(obs)
-        p_hat = _p_hat(out, obs, None)
-        td = TensorDict({"policy": p_hat}, batch_size=[p_hat.shape[0]])
-        residual = self.actor(td)
+        command, td = self._step(obs, None)
         self.actor(td, stochastic_output=True)
-        return compose(out.action, residual, self.residual), p_hat, self.actor.output_std
+        return command, td["policy"], self.actor.output_std
 
 
 class GeneralistPolicy:
