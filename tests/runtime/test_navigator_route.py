@@ -209,7 +209,10 @@ def test_bad_routes_stop_the_robot_until_a_valid_one(echo_model, route, words):
 
 
 def test_the_simulators_batched_straight_route_equals_the_runtimes(open_scene):
-    """The env's straight route (torch, batched) and ``sim.route.straight_route`` (NumPy, the runtime's) agree."""
+    """The env's straight route (the shared rule on a torch batch) equals the runtime's (NumPy, one robot).
+
+    One formula on two libraries, whose float32 cos and sin may differ in the last bit.
+    """
     env = make_env(open_scene, n=1)
     g = np.random.default_rng(3)
     pose = np.concatenate([g.uniform(0, 12, (64, 2)), g.uniform(-math.pi, math.pi, (64, 1))], 1)

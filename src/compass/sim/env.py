@@ -44,6 +44,7 @@ from compass.sim.occupancy import traversal_radius
 from compass.sim.planner import RoutePlanner
 from compass.sim.raycast import RayEngine, World, make_ray_engine
 from compass.sim.rewards import REWARD_TERMS, StepState
+from compass.sim.route import straight_route
 from compass.sim.simcfg import SimCfg
 from compass.sim.tasks import draw_task
 
@@ -324,21 +325,9 @@ class NavVecEnv:
     def straight_route(self, pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Straight-line route in the robot frame: (K, S, 4) segments and (K, S) mask.
 
-        The batched twin of ``compass.sim.route.straight_route`` (NumPy, one robot: the
-        runtime's fallback); the two are tested equal.
+        ``compass.sim.route.straight_route`` on the batch: the rule the runtime's fallback uses.
         """
-        delta = goal[:, :2] - pose[:, :2]
-        c, s = torch.cos(pose[:, 2]), torch.sin(pose[:, 2])
-        local = torch.stack([c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]], 1)
-        length = torch.linalg.norm(local, dim=1, keepdim=True)
-        direction = local / length.clamp_min(1e-6)
-        seg = self.cfg.segment_length
-        k = torch.arange(self.cfg.route_segments, dtype=torch.float32)[None]
-        a = torch.minimum(k * seg, length)
-        b = torch.minimum((k + 1) * seg, length)
-        mask = (k * seg) < length
-        route = torch.cat([direction[:, None] * a[..., None], direction[:, None] * b[..., None]], dim=2)
-        return route * mask[..., None], mask
+        return straight_route(pose, goal, self.cfg.route_segments, self.cfg.segment_length)
 
     def camera_poses(self, env_ids: torch.Tensor | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World camera positions (K, 3), yaws (K,) and pitches (K,) including gait motion."""

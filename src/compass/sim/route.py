@@ -9,7 +9,8 @@ PyTorch here: the runtime imports this module.
 
 from __future__ import annotations
 
-import math
+import sys
+from typing import Any
 
 import numpy as np
 
@@ -61,18 +62,35 @@ def path_segments(
     return route, mask
 
 
-def straight_route(
-    pose: np.ndarray, goal: np.ndarray, segments: int, segment_length: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Straight route to ``goal`` in the robot frame: (S, 4) segments and (S,) mask (as the simulator)."""
-    dx, dy = float(goal[0] - pose[0]), float(goal[1] - pose[1])
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    local = np.array([c * dx + s * dy, -s * dx + c * dy], dtype=np.float32)
-    length = float(np.linalg.norm(local))
-    direction = local / max(length, 1e-6)
-    k = np.arange(segments, dtype=np.float32)
-    a = np.minimum(k * segment_length, length)
-    b = np.minimum((k + 1) * segment_length, length)
-    mask = k * segment_length < length
-    route = np.concatenate([direction[None] * a[:, None], direction[None] * b[:, None]], axis=1)
-    return (route * mask[:, None]).astype(np.float32), mask
+def straight_route(pose: Any, goal: Any, segments: int, segment_length: float) -> tuple[Any, Any]:
+    """Straight route to ``goal`` in the robot frame: (..., S, 4) float32 segments and (..., S) mask.
+
+    ``pose`` (..., 3) = (x, y, yaw) and ``goal`` (..., >= 2) are NumPy arrays (the runtime: one
+    robot) or torch tensors (the simulator: a batch); the one formula runs on either library,
+    so the simulator's straight route and the runtime's fallback are the same rule. Segments
+    of ``segment_length`` along the line (the last one shorter), zero where past the goal.
+    """
+    xp = _array_module(pose)
+    pose, goal = xp.asarray(pose, dtype=xp.float32), xp.asarray(goal, dtype=xp.float32)
+    dx, dy = goal[..., 0] - pose[..., 0], goal[..., 1] - pose[..., 1]
+    c, s = xp.cos(pose[..., 2]), xp.sin(pose[..., 2])
+    local = xp.stack([c * dx + s * dy, -s * dx + c * dy], -1)
+    if xp is np:
+        length = np.linalg.norm(local, axis=-1, keepdims=True)
+    else:
+        length = xp.linalg.norm(local, dim=-1, keepdim=True)
+    direction = local / xp.maximum(length, xp.asarray(1e-6, dtype=xp.float32))
+    k = xp.arange(segments, dtype=xp.float32)
+    a = xp.minimum(k * segment_length, length)
+    b = xp.minimum((k + 1) * segment_length, length)
+    mask = (k * segment_length) < length
+    route = xp.concatenate(
+        [direction[..., None, :] * a[..., None], direction[..., None, :] * b[..., None]], -1
+    )
+    return route * mask[..., None], mask
+
+
+def _array_module(x: Any) -> Any:
+    """NumPy, or torch for a tensor (imported only by whoever made the tensor: no torch here)."""
+    module = type(x).__module__.split(".")[0]
+    return sys.modules["torch"] if module == "torch" else np
