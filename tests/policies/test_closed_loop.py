@@ -68,3 +68,26 @@ def test_the_command_is_base_plus_residual_or_the_residual_alone_from_scratch():
     assert torch.equal(compose(base, res, residual=False), res)
     p = residual_input(torch.ones(2, 4), torch.tensor([[1.0, 0.0], [0.0, -1.0]]))
     assert p.shape == (2, 6) and torch.equal(p[:, 4:], torch.tensor([[1.0, 0.0], [0.0, -1.0]]))
+
+
+def test_a_sampled_specialist_draws_round_its_mean_with_the_actors_std(tiny_specialist_run):
+    """``sampled=True`` adds the actor's Gaussian noise to the mean command, seeded by torch's RNG."""
+    import torch
+
+    from compass.policies.closed_loop import SpecialistPolicy
+    from compass.policies.loading import load_specialist
+    from tests.conftest import make_env
+
+    spec = load_specialist(tiny_specialist_run)
+    env = make_env("office", "h1", n=64, camera=spec.camera)
+    obs, _ = env.reset()
+    mean, std = SpecialistPolicy(spec, 64).act_recorded(obs)[0::2]
+    torch.manual_seed(0)
+    drawn = SpecialistPolicy(spec, 64, sampled=True).act(obs)
+    torch.manual_seed(0)
+    again = SpecialistPolicy(spec, 64, sampled=True).act(obs)
+    env.close()
+    z = (drawn - mean) / std
+    assert torch.equal(drawn, again)
+    assert not torch.equal(drawn, mean)
+    assert abs(float(z.mean())) < 0.3 and 0.8 < float(z.std()) < 1.2  # 192 standard normal draws

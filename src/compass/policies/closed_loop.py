@@ -86,12 +86,17 @@ def _p_hat(out: StepOutput, obs: Mapping[str, torch.Tensor], ids: torch.Tensor |
 
 
 class SpecialistPolicy:
-    """Frozen base + residual actor (its mean) in closed loop: a_base + a_res."""
+    """Frozen base + residual actor in closed loop: a_base + a_res.
 
-    def __init__(self, specialist: Specialist, num_envs: int):
+    a_res is the actor's mean (the benchmark, recording and export), or with ``sampled`` a
+    sample of its Gaussian, as in PPO's rollouts (for measuring what the noise does).
+    """
+
+    def __init__(self, specialist: Specialist, num_envs: int, sampled: bool = False):
         self.base = BasePolicy(specialist.base, num_envs)
         self.actor = specialist.actor
         self.residual = specialist.cfg.residual
+        self.sampled = sampled
 
     def reset(self, mask: torch.Tensor) -> None:
         """Zero the base's state of envs whose episode (re)starts."""
@@ -104,7 +109,7 @@ class SpecialistPolicy:
         out = self.base.step(obs, ids)
         p_hat = _p_hat(out, obs, ids)
         td = TensorDict({"policy": p_hat}, batch_size=[p_hat.shape[0]])
-        return compose(out.action, self.actor(td), self.residual), td
+        return compose(out.action, self.actor(td, stochastic_output=self.sampled), self.residual), td
 
     @torch.no_grad()
     def act(self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None = None) -> torch.Tensor:

@@ -1,0 +1,109 @@
+r"""A trained specialist evaluated as in the benchmark, or with one thing changed (prints JSON lines).
+
+Modes, each on the benchmark's cells (preset's trials, envs, seed, camera, default task):
+
+- ``mean``: the benchmark's own policy (the residual's mean), for reference.
+- ``sampled``: the residual sampled from the actor's Gaussian, as in PPO's rollouts
+  (``SpecialistPolicy(sampled=True)``; torch seeded per cell): does the policy rely on its noise?
+- ``replanned``: the route input comes from a planner that also replans on what the robot's
+  camera has seen (the teacher's costmap planner, run beside the policy; the policy is
+  unchanged): what a global planner with an obstacle layer, as in Nav2, would hand the policy.
+
+    python benchmarks/eval_variants.py --policy runs/standard/rl/carter --embodiment carter \
+        --scenes warehouse_multi_rack,combined --modes mean,sampled,replanned
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable
+
+import torch
+
+from compass.eval.evaluate import PolicyView, evaluate_scene
+from compass.policies.closed_loop import SpecialistPolicy
+from compass.policies.loading import load_specialist
+from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
+from compass.sim.env import NavVecEnv
+from compass.teacher.controller import Teacher
+
+
+class ReplannedRoute:
+    """A policy fed the route of a planner that replans on the camera's costmap (the teacher's)."""
+
+    def __init__(self, policy: SpecialistPolicy, env: NavVecEnv):
+        self.policy, self.planner = policy, Teacher(env)
+
+    def reset(self, done: torch.Tensor) -> None:
+        """Forget the recurrent state of envs whose episode restarts (the planner replans itself)."""
+        self.policy.reset(done)
+
+    def act(self, view: PolicyView, ids: torch.Tensor | None = None) -> torch.Tensor:
+        """The policy's command with the planner's route in place of the simulator's."""
+        self.planner.update_plans()
+        obs = {key: view[key] for key in view}
+        obs["route"], obs["route_mask"] = self.planner.planned_route()
+        return self.policy.act(PolicyView(obs), ids=ids)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--policy", required=True, help="a specialist run folder (stage 2)")
+    parser.add_argument("--embodiment", required=True)
+    parser.add_argument("--scenes", default="warehouse_multi_rack,combined")
+    parser.add_argument("--modes", default="mean,sampled,replanned")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
+    parser.add_argument("--trials", type=int, default=None, help="default: the preset's per family")
+    args = parser.parse_args()
+    cfg = get_preset(args.preset).eval
+    camera = get_preset(args.preset).camera
+    spec = load_specialist(args.policy)
+    makers: dict[str, Callable[[NavVecEnv], object]] = {
+        "mean": lambda env: SpecialistPolicy(spec, env.num_envs),
+        "sampled": lambda env: SpecialistPolicy(spec, env.num_envs, sampled=True),
+        "replanned": lambda env: ReplannedRoute(SpecialistPolicy(spec, env.num_envs), env),
+    }
+    for mode in args.modes.split(","):
+        for scene in args.scenes.split(","):
+            torch.manual_seed(cfg.seed)
+            t0 = time.perf_counter()
+            res, _ = evaluate_scene(
+                makers[mode],  # type: ignore[arg-type]
+                args.embodiment,
+                scene,
+                args.trials or cfg.trials_for(scene),
+                num_envs=cfg.num_envs,
+                seed=cfg.seed,
+                camera=camera,
+                pool_size=cfg.pool_size,
+                episode_length=cfg.episode_length,
+                route=cfg.route,
+                show_progress=False,
+            )
+            print(
+                json.dumps(
+                    {
+                        "policy": args.policy,
+                        "embodiment": args.embodiment,
+                        "scene": scene,
+                        "mode": mode,
+                        "trials": res.trials,
+                        "sr": res.sr,
+                        "sr_map_clear": res.sr_map_clear,
+                        "sr_map_blocked": res.sr_map_blocked,
+                        "map_blocked_rate": res.map_blocked_rate,
+                        "collision_rate": res.collision_rate,
+                        "timeout_rate": res.timeout_rate,
+                        "seconds": round(time.perf_counter() - t0, 1),
+                    }
+                ),
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
