@@ -22,6 +22,7 @@ from collections.abc import Callable
 
 import torch
 
+from compass import threads
 from compass.eval.evaluate import PolicyView, evaluate_scene
 from compass.policies.closed_loop import SpecialistPolicy
 from compass.policies.loading import load_specialist
@@ -58,7 +59,11 @@ def main() -> None:
     parser.add_argument("--modes", default="mean,sampled,replanned")
     parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     parser.add_argument("--trials", type=int, default=None, help="default: the preset's per family")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="1, as each pipeline evaluation job (bit-equal to it)"
+    )
     args = parser.parse_args()
+    threads.configure(args.threads)
     cfg = get_preset(args.preset).eval
     camera = get_preset(args.preset).camera
     spec = load_specialist(args.policy)
