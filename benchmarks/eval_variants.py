@@ -2,7 +2,8 @@ r"""A trained specialist evaluated as in the benchmark, or with one thing change
 
 Modes, each on the benchmark's cells (preset's trials, envs, seed, camera, default task):
 
-- ``mean``: the benchmark's own policy (the residual's mean), for reference.
+- ``mean``: the benchmark's own policy (the residual's mean), for reference; the only mode
+  for a base or generalist run folder (``policy_factory``, as ``compass eval``).
 - ``sampled``: the residual sampled from the actor's Gaussian, as in PPO's rollouts
   (``SpecialistPolicy(sampled=True)``; torch seeded per cell): does the policy rely on its noise?
 - ``replanned``: the route input comes from a planner that also replans on what the robot's
@@ -24,8 +25,8 @@ import torch
 
 from compass import threads
 from compass.eval.evaluate import PolicyView, evaluate_scene
-from compass.policies.closed_loop import SpecialistPolicy
-from compass.policies.loading import load_specialist
+from compass.policies.closed_loop import SpecialistPolicy, policy_factory
+from compass.policies.loading import load
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 from compass.sim.env import NavVecEnv
 from compass.teacher.controller import Teacher
@@ -53,7 +54,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--policy", required=True, help="a specialist run folder (stage 2)")
+    parser.add_argument(
+        "--policy", required=True, help="a specialist run folder (stage 2); base/generalist: mean only"
+    )
     parser.add_argument("--embodiment", required=True)
     parser.add_argument("--scenes", default="warehouse_multi_rack,combined")
     parser.add_argument("--modes", default="mean,sampled,replanned")
@@ -66,13 +69,14 @@ def main() -> None:
     threads.configure(args.threads)
     cfg = get_preset(args.preset).eval
     camera = get_preset(args.preset).camera
-    spec = load_specialist(args.policy)
-    makers: dict[str, Callable[[NavVecEnv], object]] = {
-        "mean": lambda env: SpecialistPolicy(spec, env.num_envs),
-        "sampled": lambda env: SpecialistPolicy(spec, env.num_envs, sampled=True),
-        "replanned": lambda env: ReplannedRoute(SpecialistPolicy(spec, env.num_envs), env),
-    }
+    spec = load(args.policy).specialist
+    makers: dict[str, Callable[[NavVecEnv], object]] = {"mean": policy_factory(args.policy)[1]}
+    if spec is not None:
+        makers["sampled"] = lambda env: SpecialistPolicy(spec, env.num_envs, sampled=True)
+        makers["replanned"] = lambda env: ReplannedRoute(SpecialistPolicy(spec, env.num_envs), env)
     for mode in args.modes.split(","):
+        if mode not in makers:
+            parser.error(f"--modes: {mode!r} needs a specialist run folder (known here: {', '.join(makers)})")
         for scene in args.scenes.split(","):
             torch.manual_seed(cfg.seed)
             t0 = time.perf_counter()

@@ -157,6 +157,23 @@ def to_dict(cfg: Any) -> Any:
     return cfg
 
 
+def changed_fields(old: Any, new: Any, prefix: str = "") -> list[str]:
+    """Each field whose value differs between two ``to_dict`` trees, as ``dotted.name: old -> new``.
+
+    A field that only one side has shows ``-`` on the other.
+    """
+    if isinstance(old, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for key in [*old, *(k for k in new if k not in old)]:
+            name = f"{prefix}.{key}" if prefix else str(key)
+            if key not in new or key not in old:
+                out.append(f"{name}: {old.get(key, '-')} -> {new.get(key, '-')}")
+            else:
+                out += changed_fields(old[key], new[key], name)
+        return out
+    return [] if old == new else [f"{prefix}: {old} -> {new}"]
+
+
 class _Loader(yaml.SafeLoader):
     """PyYAML's safe loader with YAML 1.2 numbers: ``1e9`` and ``1E-3`` are floats, not strings."""
 

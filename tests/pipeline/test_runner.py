@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -39,3 +40,21 @@ def test_last_run_names_the_stage_that_failed_and_stops_there(tmp_path: Path, mo
     states = json.loads((tmp_path / "last_run.json").read_text())["stages"]
     assert states == {"done_before": "skipped", "one": "ran", "two": "failed"}
     assert json.loads((tmp_path / "timings.json").read_text()).keys() == {"one"}
+
+
+def test_a_changed_config_is_named_before_finished_stages_are_skipped(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    monkeypatch.setattr(runner, "STAGES", (Stage("done_before", None, lambda cfg, root: True, lambda r: []),))
+    monkeypatch.setattr(runner, "write_summary", lambda *a: tmp_path / "summary.md")
+    monkeypatch.setattr(runner, "write_benchmark", lambda *a: tmp_path / "benchmark" / "table.md")
+    (tmp_path / "summary.md").write_text("")
+    cfg = get_preset("quick")
+    runner.run_pipeline(cfg, tmp_path)
+    assert "differs" not in capsys.readouterr().out  # first call: nothing to compare with
+    changed = replace(cfg, rl=replace(cfg.rl, entropy_coef=0.0))
+    runner.run_pipeline(changed, tmp_path)
+    out = capsys.readouterr().out
+    assert "rl.entropy_coef: 0.01 -> 0.0" in out and "--force STAGE" in out
+    runner.run_pipeline(changed, tmp_path)
+    assert "differs" not in capsys.readouterr().out  # the file now holds the new config

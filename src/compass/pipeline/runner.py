@@ -7,7 +7,7 @@ import shutil
 import time
 from pathlib import Path
 
-from compass.config import ConfigError, save_yaml
+from compass.config import ConfigError, changed_fields, load_yaml, save_yaml, to_dict
 from compass.eval.benchmark import write_benchmark, write_summary
 from compass.files import atomic_output, merge_json, write_atomic
 from compass.jobs import Workers, resolve
@@ -43,6 +43,7 @@ def run_pipeline(
     if force is not None and force not in names:
         raise ConfigError(f"--force: unknown stage '{force}' (stages: {', '.join(names)})")
     root.mkdir(parents=True, exist_ok=True)
+    _warn_changed_config(cfg, root / "pipeline.yaml")
     save_yaml(cfg, root / "pipeline.yaml")
     timings = {}
     states: dict[str, str] = {}
@@ -102,6 +103,23 @@ def run_pipeline(
     if videos:
         print(f"Videos: {', '.join(videos)}")
     return summary
+
+
+def _warn_changed_config(cfg: PipelineCfg, path: Path) -> None:
+    """Say which config fields differ from the last call's ``pipeline.yaml``.
+
+    A stage that is already done is skipped, so its outputs keep the old values until
+    ``--force`` redoes it.
+    """
+    if not path.is_file():
+        return
+    changes = changed_fields(load_yaml(path), to_dict(cfg))
+    if changes:
+        shown = "; ".join(changes[:6]) + (f"; and {len(changes) - 6} more" if len(changes) > 6 else "")
+        print(
+            f"{path}: the config differs from the last call's ({shown}); stages already done keep "
+            "their outputs (--force STAGE redoes one)"
+        )
 
 
 def _copy(src: Path, dst: Path) -> None:
