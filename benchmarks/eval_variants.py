@@ -102,6 +102,7 @@ def main() -> None:
                         "mode": mode,
                         "trials": res.trials,
                         "sr": res.sr,
+                        "wtt": res.wtt,
                         "sr_map_clear": res.sr_map_clear,
                         "sr_map_blocked": res.sr_map_blocked,
                         "map_blocked_rate": res.map_blocked_rate,
