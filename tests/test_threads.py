@@ -46,7 +46,7 @@ def test_adapt_gives_torch_threads_up_to_other_running_work_unless_the_count_is_
         monkeypatch.setattr(threads, "available_cpus", lambda: 4)
         assert threads.configure() == 4 and torch.get_num_threads() == 4
         busy = {"others": 1}
-        monkeypatch.setattr(threads, "runnable_elsewhere", lambda reads=5: busy["others"])
+        monkeypatch.setattr(threads, "busy_elsewhere", lambda: busy["others"])
         threads._checked_at = -float("inf")
         assert threads.adapt() == 3 and torch.get_num_threads() == 3  # one CPU is taken elsewhere
         busy["others"] = 3
@@ -66,15 +66,24 @@ def test_adapt_gives_torch_threads_up_to_other_running_work_unless_the_count_is_
         threads._fixed = False
 
 
-def test_runnable_elsewhere_sees_a_busy_process():
+def test_busy_elsewhere_sees_a_busy_process_and_not_this_one():
     import subprocess
     import sys
     import time
 
+    threads.busy_elsewhere()
+    t0 = time.process_time()
+    while time.process_time() - t0 < 0.5:  # this process busy: not "elsewhere"
+        pass
+    own = threads.busy_elsewhere()
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
-        time.sleep(0.5)
-        assert threads.runnable_elsewhere() >= 1  # the busy loop is always ready to run
+        time.sleep(0.2)
+        threads.busy_elsewhere()
+        time.sleep(1.0)
+        hogged = threads.busy_elsewhere()
     finally:
         hog.kill()
         hog.wait()
+    assert own is not None and hogged is not None
+    assert hogged > own + 0.3  # the busy loop used a good part of a core while this one slept

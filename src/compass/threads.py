@@ -71,24 +71,43 @@ def share(parts: int) -> int:
     return max(1, pool_threads() // parts)
 
 
-def runnable_elsewhere(reads: int = 5) -> int:
-    """Tasks ready to run on this machine besides the caller (``procs_running`` of /proc/stat).
-
-    The median of a few reads 1 ms apart; 0 where /proc/stat cannot be read (not Linux).
-    """
+def _cpu_sample() -> tuple[float, int, int] | None:
+    """(time, busy ticks of this process's CPUs, this process's own ticks); None off Linux."""
     import time
 
-    counts = []
-    for k in range(reads):
-        try:
-            with open("/proc/stat", "rb") as f:
-                line = next(ln for ln in f if ln.startswith(b"procs_running"))
-            counts.append(int(line.split()[1]) - 1)
-        except (OSError, StopIteration, ValueError):
-            return 0
-        if k + 1 < reads:
-            time.sleep(0.001)
-    return max(0, sorted(counts)[len(counts) // 2])
+    try:
+        cpus = {f"cpu{c}" for c in os.sched_getaffinity(0)}
+        with open("/proc/stat") as f:
+            rows = [line.split() for line in f if line.startswith("cpu")]
+        with open("/proc/self/stat") as f:
+            own = f.read().rsplit(")", 1)[1].split()
+    except (AttributeError, OSError):
+        return None
+    # user nice system idle iowait irq softirq steal ...: busy = user + nice + system + irq + softirq
+    busy = sum(int(r[1]) + int(r[2]) + int(r[3]) + int(r[6]) + int(r[7]) for r in rows if r[0] in cpus)
+    return time.monotonic(), busy, int(own[11]) + int(own[12])  # utime + stime
+
+
+_last_sample: tuple[float, int, int] | None = None
+
+
+def busy_elsewhere() -> float | None:
+    """Cores that other processes kept busy since the last call (None on the first call).
+
+    The CPU time of this process's CPUs (/proc/stat) less this process's own (/proc/self/stat)
+    over the interval. A use rate, not a count of tasks ready to run: the rule before counted
+    ``procs_running``, where this process's own threads and the short wake-ups of idle daemons
+    (a Ray instance's raylet and workers) showed as other work, and the pipeline's IL ran at
+    1.6 threads of 2 on an otherwise idle machine (``benchmarks/adaptive_threads.py``).
+    """
+    global _last_sample
+    sample = _cpu_sample()
+    last, _last_sample = _last_sample, sample
+    if sample is None or last is None or sample[0] <= last[0]:
+        return None
+    ticks = os.sysconf("SC_CLK_TCK")
+    others = (sample[1] - last[1]) - (sample[2] - last[2])
+    return max(0.0, others / ticks / (sample[0] - last[0]))
 
 
 def adapt() -> int:
@@ -112,7 +131,10 @@ def adapt() -> int:
     now = time.monotonic()
     if now - _checked_at >= ADAPT_EVERY_S:
         _checked_at = now
-        want = max(1, min(full, available_cpus() - runnable_elsewhere()))
+        others = busy_elsewhere()
+        if others is None:  # the first look: nothing to compare with yet
+            return torch.get_num_threads()
+        want = max(1, min(full, available_cpus() - int(others + 0.5)))
         if want != torch.get_num_threads():
             torch.set_num_threads(want)
     return torch.get_num_threads()
