@@ -4,7 +4,7 @@ Evaluates one policy folder (base, specialist or generalist) on each robot and s
 with the preset's trial counts, batch size and camera, and prints one JSON object per
 cell and a total. Run it on two checkouts to compare evaluation schemes:
 
-    python benchmarks/eval_throughput.py --policy runs/standard/il [--embodiments h1,spot]
+    python benchmarks/eval_throughput.py --policy runs/standard/il [--embodiments h1,spot] [--num-envs 64]
 """
 
 from __future__ import annotations
@@ -27,9 +27,11 @@ def main() -> None:
     parser.add_argument(
         "--scenes", default=None, help="comma list (default: the preset's, held out included)"
     )
+    parser.add_argument("--num-envs", type=int, default=None, help="envs per cell (default: the preset's)")
     args = parser.parse_args()
     cfg = get_preset(args.preset)
     e = cfg.eval
+    num_envs = args.num_envs or e.num_envs
     scenes = args.scenes.split(",") if args.scenes else [*e.scenes, *e.held_out_scenes]
     name, factory = policy_factory(args.policy)
     camera = cfg.camera
@@ -39,7 +41,7 @@ def main() -> None:
             trials = e.trials_for(scene)
             t0 = time.perf_counter()
             res, records = evaluate_scene(
-                factory, embodiment, scene, trials, num_envs=e.num_envs, seed=e.seed, camera=camera,
+                factory, embodiment, scene, trials, num_envs=num_envs, seed=e.seed, camera=camera,
                 pool_size=e.pool_size, show_progress=False, episode_length=e.episode_length,
             )  # fmt: skip
             wall = time.perf_counter() - t0
@@ -54,7 +56,7 @@ def main() -> None:
         "trials": trials_total,
         "trials_per_s": round(trials_total / total, 2),
     }
-    print(json.dumps({**summary, "num_envs": e.num_envs, "cpus": os.cpu_count()}), flush=True)
+    print(json.dumps({**summary, "num_envs": num_envs, "cpus": os.cpu_count()}), flush=True)
 
 
 if __name__ == "__main__":
