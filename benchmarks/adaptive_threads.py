@@ -26,13 +26,8 @@ import argparse
 import json
 import time
 
-import torch
-
 from compass import threads
-from compass.models.config import WorldModelCfg
-from compass.models.world_model import BaseNavigator
-from compass.train.config import ILCfg
-from compass.train.il import sequence_losses
+from il_throughput import timed_il_steps  # benchmarks/, next to this script
 
 
 def _old_runnable_elsewhere(reads: int = 5) -> int:
@@ -47,27 +42,17 @@ def _old_runnable_elsewhere(reads: int = 5) -> int:
     return max(0, sorted(counts)[len(counts) // 2])
 
 
-def _time(rule: str, steps: int, model: BaseNavigator, batch: dict, cfg: ILCfg) -> dict:
+def _time(rule: str, steps: int) -> dict:
     new_rule = threads.busy_elsewhere
     threads.configure(threads.available_cpus() if rule == "fixed" else None)
     if rule == "adaptive-old":
         threads.busy_elsewhere = lambda: float(_old_runnable_elsewhere())  # type: ignore[assignment]
     threads._checked_at = -float("inf")
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    sizes = []
     try:
-        for i in range(steps + 2):
-            if i == 2:
-                t0 = time.perf_counter()
-            sizes.append(threads.adapt())
-            loss = sequence_losses(model, batch, cfg)["total"]
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        seconds = time.perf_counter() - t0
+        seconds, sizes = timed_il_steps(steps)
     finally:
         threads.busy_elsewhere = new_rule  # type: ignore[assignment]
-    return {"steps_per_s": round(steps / seconds, 3), "mean_threads": round(sum(sizes[2:]) / steps, 2)}
+    return {"steps_per_s": round(steps / seconds, 3), "mean_threads": round(sum(sizes) / steps, 2)}
 
 
 def main() -> None:
@@ -88,17 +73,10 @@ def main() -> None:
 
         ray.init(num_cpus=threads.available_cpus(), include_dashboard=False, log_to_driver=False)
         ray.get([ray.remote(lambda: 1).remote() for _ in range(threads.available_cpus())])
-    cfg = ILCfg(batch_size=16, seq_len=8)
-    mc = WorldModelCfg()
-    torch.manual_seed(0)
-    model = BaseNavigator(mc)
-    from il_throughput import random_batch  # noqa: PLC0415 - the sibling benchmark's batch
-
-    batch = random_batch(16, 8, mc)
     out: dict = {"cpus": threads.available_cpus(), "ray": args.ray, "busy": args.busy, "steps": args.steps}
     try:
         for rule in args.rules.split(","):
-            out[rule] = _time(rule, args.steps, model, batch, cfg)
+            out[rule] = _time(rule, args.steps)
     finally:
         if hog is not None:
             hog.kill()

@@ -49,30 +49,11 @@ def _demos(scale: float) -> float:
 
 
 def _il(scale: float) -> float:
-    import torch
+    from il_throughput import timed_il_steps  # benchmarks/, next to this script
 
-    from compass import threads
-    from compass.models.config import WorldModelCfg
-    from compass.models.world_model import BaseNavigator
-    from compass.train.config import ILCfg
-    from compass.train.il import sequence_losses
-    from il_throughput import random_batch  # benchmarks/, next to this script
-
-    cfg, mc = ILCfg(), WorldModelCfg()
-    torch.manual_seed(0)
-    model = BaseNavigator(mc)
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    batch = random_batch(cfg.batch_size, cfg.seq_len, mc)
     steps = max(4, int(30 * scale))
-    for i in range(steps + 2):
-        if i == 2:
-            t0 = time.perf_counter()
-        threads.adapt()  # as compass.train.il.train_il does each step
-        loss = sequence_losses(model, batch, cfg)["total"]
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    return steps / (time.perf_counter() - t0)
+    seconds, _ = timed_il_steps(steps)  # threads.adapt() each step, as compass.train.il does
+    return steps / seconds
 
 
 def _eval(scale: float) -> float:

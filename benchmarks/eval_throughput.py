@@ -14,7 +14,7 @@ import json
 import os
 import time
 
-from compass.eval.evaluate import evaluate_scene
+from compass.eval.cells import evaluate_preset_scene
 from compass.policies.closed_loop import policy_factory
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 
@@ -40,10 +40,9 @@ def main() -> None:
         for scene in scenes:
             trials = e.trials_for(scene)
             t0 = time.perf_counter()
-            res, records = evaluate_scene(
-                factory, embodiment, scene, trials, num_envs=num_envs, seed=e.seed, camera=camera,
-                pool_size=e.pool_size, show_progress=False, episode_length=e.episode_length,
-            )  # fmt: skip
+            res, records = evaluate_preset_scene(
+                factory, e, camera, embodiment, scene, trials, e.route, num_envs=num_envs, show_progress=False
+            )
             wall = time.perf_counter() - t0
             total += wall
             trials_total += res.trials

@@ -3,7 +3,7 @@ r"""A trained specialist evaluated as in the benchmark, or with one thing change
 Modes, each on the benchmark's cells (preset's trials, envs, seed, camera, default task):
 
 - ``mean``: the benchmark's own policy (the residual's mean), for reference; the only mode
-  for a base or generalist run folder (``policy_factory``, as ``compass eval``).
+  for a base or generalist run folder (``loaded_factory``, as ``compass eval``).
 - ``sampled``: the residual sampled from the actor's Gaussian, as in PPO's rollouts
   (``SpecialistPolicy(sampled=True)``; torch seeded per cell): does the policy rely on its noise?
 - ``replanned``: the route input comes from a planner that also replans on what the robot's
@@ -24,8 +24,9 @@ from collections.abc import Callable
 import torch
 
 from compass import threads
-from compass.eval.evaluate import PolicyView, evaluate_scene
-from compass.policies.closed_loop import SpecialistPolicy, policy_factory
+from compass.eval.cells import evaluate_preset_scene
+from compass.eval.evaluate import PolicyView
+from compass.policies.closed_loop import SpecialistPolicy, loaded_factory
 from compass.policies.loading import load
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 from compass.sim.env import NavVecEnv
@@ -69,8 +70,9 @@ def main() -> None:
     threads.configure(args.threads)
     cfg = get_preset(args.preset).eval
     camera = get_preset(args.preset).camera
-    spec = load(args.policy).specialist
-    makers: dict[str, Callable[[NavVecEnv], object]] = {"mean": policy_factory(args.policy)[1]}
+    loaded = load(args.policy)
+    spec = loaded.specialist
+    makers: dict[str, Callable[[NavVecEnv], object]] = {"mean": loaded_factory(loaded)}
     if spec is not None:
         makers["sampled"] = lambda env: SpecialistPolicy(spec, env.num_envs, sampled=True)
         makers["replanned"] = lambda env: ReplannedRoute(SpecialistPolicy(spec, env.num_envs), env)
@@ -80,17 +82,14 @@ def main() -> None:
         for scene in args.scenes.split(","):
             torch.manual_seed(cfg.seed)
             t0 = time.perf_counter()
-            res, _ = evaluate_scene(
+            res, _ = evaluate_preset_scene(
                 makers[mode],  # type: ignore[arg-type]
+                cfg,
+                camera,
                 args.embodiment,
                 scene,
                 args.trials or cfg.trials_for(scene),
-                num_envs=cfg.num_envs,
-                seed=cfg.seed,
-                camera=camera,
-                pool_size=cfg.pool_size,
-                episode_length=cfg.episode_length,
-                route=cfg.route,
+                cfg.route,
                 show_progress=False,
             )
             print(

@@ -13,10 +13,12 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
 
+from compass import threads
 from compass.models.config import WorldModelCfg
 from compass.models.world_model import BaseNavigator
 from compass.train.config import ILCfg
@@ -36,6 +38,31 @@ def random_batch(b: int, t: int, mc: WorldModelCfg) -> dict[str, torch.Tensor]:
         "action": torch.randn(b, t, 3),
         "path": torch.randn(b, t, 5, 2),
     }
+
+
+def timed_il_steps(
+    steps: int, before_step: Callable[[], int] = threads.adapt, warmup: int = 2
+) -> tuple[float, list[int]]:
+    """Seconds for ``steps`` IL steps of the standard model on one random batch, after ``warmup``.
+
+    ``before_step`` runs before each step, as ``threads.adapt`` does in ``compass.train.il``;
+    its values (the pool size) come back for the timed steps.
+    """
+    cfg, mc = ILCfg(), WorldModelCfg()
+    torch.manual_seed(0)
+    model = BaseNavigator(mc)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    batch = random_batch(cfg.batch_size, cfg.seq_len, mc)
+    values = []
+    for i in range(steps + warmup):
+        if i == warmup:
+            t0 = time.perf_counter()
+        values.append(before_step())
+        loss = sequence_losses(model, batch, cfg)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return time.perf_counter() - t0, values[warmup:]
 
 
 def main() -> None:

@@ -97,8 +97,8 @@ def busy_elsewhere() -> float | None:
     The CPU time of this process's CPUs (/proc/stat) less this process's own (/proc/self/stat)
     over the interval. A use rate, not a count of tasks ready to run: the rule before counted
     ``procs_running``, where this process's own threads and the short wake-ups of idle daemons
-    (a Ray instance's raylet and workers) showed as other work, and the pipeline's IL ran at
-    1.6 threads of 2 on an otherwise idle machine (``benchmarks/adaptive_threads.py``).
+    (a Ray instance's raylet and workers) showed as other work, and IL steps beside an idle
+    Ray instance ran at 1.5 threads of 2 (``benchmarks/adaptive_threads.py --ray``).
     """
     global _last_sample
     sample = _cpu_sample()

@@ -10,15 +10,19 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from compass.eval.config import EvalCfg
-from compass.eval.evaluate import evaluate_scene, format_table, write_report
+from compass.eval.evaluate import SceneResult, evaluate_scene, format_table, write_report
 from compass.jobs import Job, Workers, run_jobs
-from compass.policies.closed_loop import policy_factory
+from compass.policies.closed_loop import Policy, policy_factory
 from compass.sim.simcfg import CameraCfg
+
+if TYPE_CHECKING:
+    from compass.sim.env import NavVecEnv
 
 
 @dataclass(frozen=True)
@@ -49,23 +53,39 @@ def cell_done(out: Path, scenes: list[str] | tuple[str, ...]) -> bool:
     return set(scenes) <= scenes_in(out)
 
 
-def eval_scene_job(
-    cfg: EvalCfg, camera: CameraCfg, policy_dir: Path, embodiment: str, scene: str, route: str, trials: int
-) -> dict[str, Any]:
-    """One evaluation job: ``policy_dir`` on ``embodiment`` in ``scene``; its result and trials."""
-    name, factory = policy_factory(str(policy_dir))
-    result, records = evaluate_scene(
+def evaluate_preset_scene(
+    factory: Callable[[NavVecEnv], Policy],
+    cfg: EvalCfg,
+    camera: CameraCfg,
+    embodiment: str,
+    scene: str,
+    trials: int,
+    route: str,
+    num_envs: int | None = None,
+    show_progress: bool = True,
+) -> tuple[SceneResult, list[dict[str, Any]]]:
+    """``evaluate_scene`` with the evaluation config's envs, seed, pool and episode length."""
+    return evaluate_scene(
         factory,
         embodiment,
         scene,
         trials,
-        num_envs=cfg.num_envs,
+        num_envs=num_envs or cfg.num_envs,
         seed=cfg.seed,
         camera=camera,
         pool_size=cfg.pool_size,
         episode_length=cfg.episode_length,
         route=route,
+        show_progress=show_progress,
     )
+
+
+def eval_scene_job(
+    cfg: EvalCfg, camera: CameraCfg, policy_dir: Path, embodiment: str, scene: str, route: str, trials: int
+) -> dict[str, Any]:
+    """One evaluation job: ``policy_dir`` on ``embodiment`` in ``scene``; its result and trials."""
+    name, factory = policy_factory(str(policy_dir))
+    result, records = evaluate_preset_scene(factory, cfg, camera, embodiment, scene, trials, route)
     return {"policy": name, "embodiment": embodiment, "result": asdict(result), "records": records}
 
 

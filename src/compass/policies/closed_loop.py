@@ -16,7 +16,7 @@ from tensordict import TensorDict
 
 from compass.models.world_model import BaseNavigator, StepOutput, WorldState
 from compass.policies.compose import compose, residual_input
-from compass.policies.loading import LoadedGeneralist, Specialist, embedding_for, load
+from compass.policies.loading import LoadedGeneralist, LoadedPolicy, Specialist, embedding_for, load
 from compass.sim.embodiments import Embodiment
 from compass.sim.env import NavVecEnv
 from compass.teacher.controller import Teacher
@@ -171,11 +171,16 @@ def policy_factory(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy]]:
     if spec == "teacher":
         return "teacher", TeacherPolicy
     loaded = load(spec, hint="a run folder, or 'teacher'")
+    return loaded.name, loaded_factory(loaded)
+
+
+def loaded_factory(loaded: LoadedPolicy) -> Callable[[NavVecEnv], Policy]:
+    """The factory of a policy for an env batch from an already loaded run folder."""
     if loaded.specialist is not None:
         specialist = loaded.specialist
-        return loaded.name, lambda env: SpecialistPolicy(specialist, env.num_envs)
+        return lambda env: SpecialistPolicy(specialist, env.num_envs)
     if loaded.generalist is not None:
         generalist, base = loaded.generalist, loaded.base
-        return loaded.name, lambda env: GeneralistPolicy(generalist, base, env.embodiment, env.num_envs)
+        return lambda env: GeneralistPolicy(generalist, base, env.embodiment, env.num_envs)
     model = loaded.base
-    return loaded.name, lambda env: BasePolicy(model, env.num_envs)
+    return lambda env: BasePolicy(model, env.num_envs)
