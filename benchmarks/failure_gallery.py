@@ -1,0 +1,179 @@
+r"""Failed episodes of a policy, drawn top-down on the world and its map (a PNG gallery).
+
+Runs the policy on one scene family as the benchmark does (the preset's camera, the default
+task) until ``--failures`` episodes have failed (only those whose map route is blocked, with
+``--blocked``), then draws each: the true obstacles the map also has (grey), those it misses
+(red: unmapped or moved), those it shows where nothing stands (blue: a moved object's old
+place), the route planned at the start (green dashes), the robot's path (blue line) and the
+goal; under each, the camera image five control steps before the end. Prints one JSON line
+with the episode counts and the outcomes of the failures.
+
+    python benchmarks/failure_gallery.py --policy runs/standard/rl/h1 --embodiment h1 \
+        --scene office --blocked --failures 6 --out docs/img/failures_h1_office.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+from matplotlib.patches import Patch
+
+from compass import threads
+from compass.eval.evaluate import closed_loop
+from compass.policies.closed_loop import loaded_factory
+from compass.policies.loading import load
+from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
+from compass.sim.env import NavVecEnv
+from compass.sim.simcfg import SimCfg
+
+OUTCOMES = ("success", "collision", "fall", "time_outs")
+LOOK_BACK = 5
+"""Control steps before the end of the episode whose camera image is shown."""
+
+
+def collect(env: NavVecEnv, policy, failures: int, blocked_only: bool, max_steps: int) -> list[dict]:
+    """Run until ``failures`` episodes (blocked ones with ``blocked_only``) failed; every episode's record."""
+    assert env.planner is not None
+    n = env.num_envs
+    paths: list[list[np.ndarray]] = [[] for _ in range(n)]
+    images: list[list[np.ndarray]] = [[] for _ in range(n)]
+    routes: list[np.ndarray | None] = [None] * n
+    episodes: list[dict] = []
+    obs, _ = env.reset()
+    for _ in range(max_steps):
+        for i in range(n):
+            if int(env.step_count[i]) == 0:
+                route = env.planner.paths[i]
+                routes[i] = None if route is None else route.copy()
+                paths[i], images[i] = [], []
+            paths[i].append(env.pose[i, :2].numpy().copy())
+            images[i] = [*images[i], obs["rgb"][i].numpy().copy()][-(LOOK_BACK + 1) :]
+        blocked, instance, goal = env.map_blocked.clone(), env.instance.clone(), env.goal.clone()
+        obs, _, _, _, infos = env.step(policy(obs, env))
+        for i in infos["episode"]["env_ids"].tolist() if "episode" in infos else []:
+            episodes.append(
+                {
+                    "outcome": next(k for k in OUTCOMES if infos[k][i]),
+                    "blocked": bool(blocked[i]),
+                    "path": np.array(paths[i]),
+                    "route": routes[i],
+                    "instance": int(instance[i]),
+                    "goal": goal[i, :2].numpy().copy(),
+                    "image": images[i][0],
+                }
+            )
+        shown = [e for e in episodes if e["outcome"] != "success" and (e["blocked"] or not blocked_only)]
+        if len(shown) >= failures:
+            break
+    return episodes
+
+
+def draw(env: NavVecEnv, shown: list[dict], out: Path) -> None:
+    """The gallery: one column per failed episode (top-down above, camera below)."""
+    k = len(shown)
+    fig, axes = plt.subplots(2, k, figsize=(3.6 * k, 7.4), squeeze=False, layout="constrained")
+    for j, e in enumerate(shown):
+        inst = env.instances[e["instance"]]
+        world, mapped = inst.omap.occupied, inst.map.occupied
+        img = np.ones((*world.shape, 3))
+        img[world & mapped] = (0.35, 0.35, 0.35)
+        img[world & ~mapped] = (0.9, 0.15, 0.15)
+        img[~world & mapped] = (0.55, 0.75, 1.0)
+        h, w = world.shape
+        x0, y0, res = inst.omap.origin[0], inst.omap.origin[1], inst.omap.resolution
+        ax = axes[0, j]
+        ax.imshow(img, origin="lower", extent=(x0, x0 + w * res, y0, y0 + h * res), interpolation="nearest")
+        if e["route"] is not None:
+            ax.plot(e["route"][:, 0], e["route"][:, 1], "--", color="tab:green", lw=1.2)
+        p = e["path"]
+        ax.plot(p[:, 0], p[:, 1], "-", color="tab:blue", lw=1.8)
+        ax.plot(p[-1, 0], p[-1, 1], "x", color="k", ms=8)
+        ax.plot(*e["goal"], "*", color="tab:green", ms=12)
+        pts = np.vstack([p, e["goal"][None]])
+        c, r = pts.mean(0), max(2.5, np.ptp(pts, 0).max() / 2 + 1.2)
+        ax.set_xlim(c[0] - r, c[0] + r)
+        ax.set_ylim(c[1] - r, c[1] + r)
+        ax.set_aspect("equal")
+        ax.set_title(
+            f"{e['outcome'].replace('_', ' ')}, map route {'blocked' if e['blocked'] else 'clear'}",
+            fontsize=10,
+        )
+        axes[1, j].imshow(e["image"])
+        axes[1, j].set_title(f"camera, {LOOK_BACK} steps before the end", fontsize=9)
+        axes[1, j].axis("off")
+    keys = [
+        Patch(fc=(0.35, 0.35, 0.35), label="on the map and in the world"),
+        Patch(fc=(0.9, 0.15, 0.15), label="not on the map (unmapped / moved)"),
+        Patch(fc=(0.55, 0.75, 1.0), label="on the map only (a moved object's old place)"),
+        plt.Line2D([], [], ls="--", color="tab:green", label="route at the start"),
+        plt.Line2D([], [], color="tab:blue", label="robot's path (x: end)"),
+    ]
+    fig.legend(handles=keys, loc="lower center", ncol=5, fontsize=9, bbox_to_anchor=(0.5, -0.04))
+    fig.suptitle(f"{env.embodiment.name} on {env.cfg.scene}: failed episodes", fontsize=12)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=80, bbox_inches="tight")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--policy", required=True, help="a base, specialist or generalist run folder")
+    parser.add_argument("--embodiment", required=True)
+    parser.add_argument("--scene", default="office")
+    parser.add_argument("--failures", type=int, default=6)
+    parser.add_argument("--blocked", action="store_true", help="only episodes whose map route is blocked")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
+    parser.add_argument("--num-envs", type=int, default=16)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-steps", type=int, default=4000)
+    parser.add_argument("--out", type=Path, default=Path("failures.png"))
+    args = parser.parse_args()
+    if args.failures < 1:
+        parser.error(f"--failures must be >= 1, got {args.failures}")
+    threads.configure(None)
+    cfg = SimCfg(
+        num_envs=args.num_envs,
+        scene=args.scene,
+        embodiment=args.embodiment,
+        pool_size=get_preset(args.preset).eval.pool_size,
+        camera=get_preset(args.preset).camera,
+        seed=args.seed,
+        route="planned",
+    )
+    env = NavVecEnv(cfg)
+    policy = closed_loop(loaded_factory(load(args.policy))(env))
+    with torch.no_grad():
+        episodes = collect(env, policy, args.failures, args.blocked, args.max_steps)
+    shown = [e for e in episodes if e["outcome"] != "success" and (e["blocked"] or not args.blocked)]
+    shown = shown[: args.failures]
+    blocked = [e for e in episodes if e["blocked"]]
+    print(
+        json.dumps(
+            {
+                "policy": args.policy,
+                "embodiment": args.embodiment,
+                "scene": args.scene,
+                "episodes": len(episodes),
+                "blocked": len(blocked),
+                "blocked_successes": sum(e["outcome"] == "success" for e in blocked),
+                "shown": len(shown),
+                "shown_outcomes": {k: sum(e["outcome"] == k for e in shown) for k in OUTCOMES[1:]},
+                "out": str(args.out),
+            }
+        )
+    )
+    if shown:
+        draw(env, shown, args.out)
+
+
+if __name__ == "__main__":
+    main()
