@@ -1,7 +1,7 @@
 r"""Failed episodes of a policy, drawn top-down on the world and its map (a PNG gallery).
 
 Runs the policy on one scene family as the benchmark does (the preset's camera, the default
-task) until ``--failures`` episodes have failed (only those whose map route is blocked, with
+task, or ``--route``) until ``--failures`` episodes have failed (only those whose map route is blocked, with
 ``--blocked``), then draws each: the true obstacles the map also has (grey), those it misses
 (red: unmapped or moved), those it shows where nothing stands (blue: a moved object's old
 place), the route planned at the start (green dashes), the robot's path (blue line) and the
@@ -41,7 +41,6 @@ LOOK_BACK = 5
 
 def collect(env: NavVecEnv, policy, failures: int, blocked_only: bool, max_steps: int) -> list[dict]:
     """Run until ``failures`` episodes (blocked ones with ``blocked_only``) failed; every episode's record."""
-    assert env.planner is not None
     n = env.num_envs
     paths: list[list[np.ndarray]] = [[] for _ in range(n)]
     images: list[list[np.ndarray]] = [[] for _ in range(n)]
@@ -51,8 +50,10 @@ def collect(env: NavVecEnv, policy, failures: int, blocked_only: bool, max_steps
     for _ in range(max_steps):
         for i in range(n):
             if int(env.step_count[i]) == 0:
-                route = env.planner.paths[i]
+                route = None if env.planner is None else env.planner.paths[i]
                 routes[i] = None if route is None else route.copy()
+                if env.planner is None:  # the straight line start -> goal
+                    routes[i] = np.stack([env.pose[i, :2].numpy(), env.goal[i, :2].numpy()])
                 paths[i], images[i] = [], []
             paths[i].append(env.pose[i, :2].numpy().copy())
             images[i] = [*images[i], obs["rgb"][i].numpy().copy()][-(LOOK_BACK + 1) :]
@@ -131,6 +132,9 @@ def main() -> None:
     parser.add_argument("--scene", default="office")
     parser.add_argument("--failures", type=int, default=6)
     parser.add_argument("--blocked", action="store_true", help="only episodes whose map route is blocked")
+    parser.add_argument(
+        "--route", choices=("planned", "oracle", "straight"), default="planned", help="SimCfg.route"
+    )
     parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--seed", type=int, default=0)
@@ -147,7 +151,7 @@ def main() -> None:
         pool_size=get_preset(args.preset).eval.pool_size,
         camera=get_preset(args.preset).camera,
         seed=args.seed,
-        route="planned",
+        route=args.route,
     )
     env = NavVecEnv(cfg)
     policy = closed_loop(loaded_factory(load(args.policy))(env))
