@@ -9,6 +9,10 @@ Modes, each on the benchmark's cells (preset's trials, envs, seed, camera, defau
 - ``replanned``: the route input comes from a planner that also replans on what the robot's
   camera has seen (the teacher's costmap planner, run beside the policy; the policy is
   unchanged): what a global planner with an obstacle layer, as in Nav2, would hand the policy.
+- ``straight``: the paper's straight route, as the benchmark's comparison table (its trials).
+- ``straight-end-cue``: the straight route, emptied (mask off) once the goal is within
+  ``END_CUE_M``, as a map route's mask empties at the end of its path: does a policy trained
+  on map routes use that as its cue to stop?
 
     python benchmarks/eval_variants.py --policy runs/standard/rl/carter --embodiment carter \
         --scenes warehouse_multi_rack,combined --modes mean,sampled,replanned
@@ -20,6 +24,7 @@ import argparse
 import json
 import time
 from collections.abc import Callable
+from typing import Any
 
 import torch
 
@@ -31,6 +36,30 @@ from compass.policies.loading import load
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 from compass.sim.env import NavVecEnv
 from compass.teacher.controller import Teacher
+
+END_CUE_M = 0.3
+"""``straight-end-cue``: the route is emptied when the goal is nearer than this, metres."""
+
+
+class EndCue:
+    """A policy fed the straight route with its mask emptied near the goal (a map route's end)."""
+
+    def __init__(self, policy: Any):
+        self.policy = policy
+
+    def reset(self, done: torch.Tensor) -> None:
+        """Forget the recurrent state of envs whose episode restarts."""
+        self.policy.reset(done)
+
+    def act(self, view: PolicyView, ids: torch.Tensor | None = None) -> torch.Tensor:
+        """The policy's command with the route emptied where the goal is within ``END_CUE_M``."""
+        obs = {key: view[key] for key in view}
+        route, mask = obs["route"], obs["route_mask"].bool()
+        length = (torch.linalg.norm(route[..., 2:] - route[..., :2], dim=-1) * mask).sum(-1)
+        near = length < END_CUE_M
+        obs["route"] = route * (~near)[:, None, None]
+        obs["route_mask"] = (mask & ~near[:, None]).to(obs["route_mask"].dtype)
+        return self.policy.act(PolicyView(obs), ids=ids)
 
 
 class ReplannedRoute:
@@ -72,7 +101,12 @@ def main() -> None:
     camera = get_preset(args.preset).camera
     loaded = load(args.policy)
     spec = loaded.specialist
-    makers: dict[str, Callable[[NavVecEnv], object]] = {"mean": loaded_factory(loaded)}
+    mean = loaded_factory(loaded)
+    makers: dict[str, Callable[[NavVecEnv], object]] = {
+        "mean": mean,
+        "straight": mean,
+        "straight-end-cue": lambda env: EndCue(mean(env)),
+    }
     if spec is not None:
         makers["sampled"] = lambda env: SpecialistPolicy(spec, env.num_envs, sampled=True)
         makers["replanned"] = lambda env: ReplannedRoute(SpecialistPolicy(spec, env.num_envs), env)
@@ -88,8 +122,9 @@ def main() -> None:
                 camera,
                 args.embodiment,
                 scene,
-                args.trials or cfg.trials_for(scene),
-                cfg.route,
+                args.trials
+                or (cfg.straight_trials_per_cell if mode.startswith("straight") else cfg.trials_for(scene)),
+                "straight" if mode.startswith("straight") else cfg.route,
                 show_progress=False,
             )
             print(
@@ -106,6 +141,7 @@ def main() -> None:
                         "sr_map_blocked": res.sr_map_blocked,
                         "map_blocked_rate": res.map_blocked_rate,
                         "collision_rate": res.collision_rate,
+                        "fall_rate": res.fall_rate,
                         "timeout_rate": res.timeout_rate,
                         "seconds": round(time.perf_counter() - t0, 1),
                     }
