@@ -74,9 +74,7 @@ class ReplannedRoute:
 
     def act(self, view: PolicyView, ids: torch.Tensor | None = None) -> torch.Tensor:
         """The policy's command with the planner's route in place of the simulator's."""
-        self.planner.update_plans()
-        obs = {key: view[key] for key in view}
-        obs["route"], obs["route_mask"] = self.planner.planned_route()
+        obs = self.planner.with_planned_route({key: view[key] for key in view})
         return self.policy.act(PolicyView(obs), ids=ids)
 
 

@@ -15,7 +15,7 @@ from compass.sim.simcfg import SimCfg
 from compass.train.config import ResidualPPOCfg
 from compass.train.residual_env import ResidualNavEnv
 from compass.train.residual_rl import build_models, make_ppo, train_residual
-from tests.conftest import TINY_CAMERA, write_scene
+from tests.conftest import TINY_CAMERA, corridor_scene, write_scene
 
 
 def _env(tiny_base_run, scene, n=4, residual=True, embodiment="h1"):
@@ -36,6 +36,21 @@ def test_composite_equals_base_at_initialisation(tiny_base_run, open_scene):
     assert torch.equal(actor.mlp[1].weight, base.command_head[0].weight)
     actor(obs, stochastic_output=True)
     assert torch.allclose(actor.output_std, torch.full((4, 3), 0.1))
+
+
+def test_a_replanned_route_feeds_the_base_the_way_round_an_unmapped_bin(tiny_base_run, tmp_path):
+    """``replanned=True``: the base sees the teacher's route round what the camera shows, not the map's."""
+    base = load_base_policy(tiny_base_run)
+    cfg = SimCfg(
+        num_envs=1, scene=corridor_scene(tmp_path), embodiment="carter", pool_size=1, camera=TINY_CAMERA,
+        map_mismatch=1.0,
+    )  # fmt: skip
+    for replanned, lateral in ((False, lambda y: y < 0.05), (True, lambda y: y > 0.3)):
+        env = ResidualNavEnv(cfg, base, replanned=replanned)
+        env.sim.place([0], torch.tensor([[2.0, 6.0, 0.0]]), torch.tensor([[10.0, 6.0, 0.0]]), instance=0)
+        env._advance_base(env.sim.observe())
+        seen = env._obs["route"][0][env._obs["route_mask"][0].bool()]
+        assert lateral(float(seen[:, [1, 3]].abs().max())), replanned  # robot frame: y across the corridor
 
 
 def test_base_gets_no_gradient_during_ppo_update(tiny_base_run, open_scene):

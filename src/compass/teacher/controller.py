@@ -13,6 +13,7 @@ filter rejects commands its believed map says would collide.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -317,3 +318,15 @@ class Teacher:
         """The teacher's own path as a route like the env's: (N, S, 4) robot-frame segments, (N, S) mask."""
         route, mask = self.planner.route(self.env.pose.numpy().astype(np.float64), segments, seg_length)
         return torch.from_numpy(route), torch.from_numpy(mask)
+
+    def with_planned_route(self, obs: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """``obs`` with this teacher's route in place of the env's, its plans updated first.
+
+        What a global planner that replans on its costmap (Nav2's with an obstacle layer)
+        hands a policy: the stale map plus what the camera has seen. ``obs`` must be the
+        env's current observation (the plans follow the env's poses).
+        """
+        self.update_plans()
+        out = dict(obs)
+        out["route"], out["route_mask"] = self.planned_route()
+        return out

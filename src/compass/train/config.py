@@ -74,6 +74,10 @@ class ResidualPPOCfg:
     route: Literal["planned", "oracle", "straight"] = "planned"
     """The route the base and residual see in training (``SimCfg.route``): A* on the building's
     map (default), on the true map, or the paper's straight line."""
+    replanned_route: bool = False
+    """Feed the base and residual, in training, the route of a planner that replans on what the
+    camera has seen (the teacher's costmap planner: what Nav2's planner with an obstacle layer
+    gives on a robot) instead of ``route``'s; ``route`` still draws the tasks and ``map_blocked``."""
     blocked_share: float | None = 0.5
     """With ``route="planned"``: share of training episodes whose map route runs into something
     the map misses (about a quarter as tasks come; ``SimCfg.blocked_share``), so PPO meets the

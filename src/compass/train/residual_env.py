@@ -4,7 +4,9 @@
 policy) for all envs in one batch, keeps each env's recurrent state and zeroes it when
 that env's episode ends, gives PPO the residual state ``p_hat = [p_t, goal heading]``,
 and applies ``a_base + a_res`` to the simulator. With ``residual=False`` it applies
-``a_res`` alone (RL from scratch on the same latent state).
+``a_res`` alone (RL from scratch on the same latent state). With ``replanned=True`` the base
+sees the route of a planner that replans on what the camera has seen (the teacher's, as
+Nav2's planner with an obstacle layer would give on a robot) instead of the simulator's.
 """
 
 from __future__ import annotations
@@ -19,12 +21,20 @@ from compass.models.world_model import BaseNavigator, WorldState
 from compass.policies.compose import compose, residual_input
 from compass.sim.env import NavVecEnv
 from compass.sim.simcfg import SimCfg
+from compass.teacher.controller import Teacher
 
 
 class ResidualNavEnv(VecEnv):
     """rsl_rl view of ``NavVecEnv`` + frozen base; observation groups ``policy`` (+ ``depth``)."""
 
-    def __init__(self, cfg: SimCfg, base: BaseNavigator, residual: bool = True, depth: bool = False):
+    def __init__(
+        self,
+        cfg: SimCfg,
+        base: BaseNavigator,
+        residual: bool = True,
+        depth: bool = False,
+        replanned: bool = False,
+    ):
         self.sim = NavVecEnv(cfg)
         self.base = base.eval()
         for p in self.base.parameters():
@@ -38,6 +48,8 @@ class ResidualNavEnv(VecEnv):
         self.device = "cpu"
         self.state: WorldState = base.initial_state(self.num_envs)
         obs, _ = self.sim.reset()
+        self.replanner = Teacher(self.sim) if replanned else None
+        """With ``replanned``: the planner whose route the base sees (``Teacher.with_planned_route``)."""
         self._advance_base(obs)
 
     @property
@@ -47,6 +59,8 @@ class ResidualNavEnv(VecEnv):
 
     @torch.no_grad()
     def _advance_base(self, obs: dict[str, torch.Tensor]) -> None:
+        if self.replanner is not None:
+            obs = self.replanner.with_planned_route(obs)
         out = self.base.step_obs(self.state, obs)
         self.state = out.state
         self.base_action = out.action

@@ -115,7 +115,9 @@ def train_residual(
     base = load_base_policy(base_ckpt)
     camera = CameraCfg(base.cfg.image_height, base.cfg.image_width)
     sim_cfg = replace(cfg.sim_cfg(camera), seed=rank.seed(cfg.seed))
-    env = ResidualNavEnv(sim_cfg, base, residual=cfg.residual, depth=cfg.depth_critic)
+    env = ResidualNavEnv(
+        sim_cfg, base, residual=cfg.residual, depth=cfg.depth_critic, replanned=cfg.replanned_route
+    )
     if rank.main:
         out_dir.mkdir(parents=True, exist_ok=True)  # only once the base and the robot loaded
     actor, critic = build_models(env, base, cfg)
