@@ -1,7 +1,9 @@
 r"""Plot training success rate against environment steps for RL runs (the paper's Fig. 8).
 
 Reads each run's TensorBoard scalars (``episode/sr``, ``env_steps``) and writes a PNG; also
-prints one JSON object per run with the final smoothed SR.
+prints one JSON object per run with the final smoothed SR and, for the training SR, collision
+rate and action std (``SIXTHS``), the mean over the first and over the last sixth of the
+iterations: does PPO still move them at the end?
 
     python benchmarks/plot_rl_curves.py --out docs/img/rl_h1.png \
         residual=runs/standard/rl/h1 scratch=runs/standard/rl_scratch/h1
@@ -32,6 +34,20 @@ def read_curve(run: Path, tag: str = "episode/sr") -> tuple[np.ndarray, np.ndarr
     return arr[:, 0], arr[:, 1]
 
 
+SIXTHS = {"sr": "episode/sr", "collision_rate": "episode/collision_rate", "std": "policy/std"}
+"""Scalars whose first- and last-sixth means the JSON line reports."""
+
+
+def sixths(run: Path) -> dict[str, list[float]]:
+    """[mean over the first sixth, mean over the last sixth] of each ``SIXTHS`` scalar."""
+    out = {}
+    for name, tag in SIXTHS.items():
+        _, y = read_curve(run, tag)
+        k = max(1, len(y) // 6)
+        out[name] = [round(float(y[:k].mean()), 3), round(float(y[-k:].mean()), 3)] if len(y) else []
+    return out
+
+
 def smooth(y: np.ndarray, window: int = 10) -> np.ndarray:
     """Trailing moving average."""
     out = np.empty_like(y)
@@ -59,6 +75,7 @@ def main() -> None:
                     "run": label,
                     "env_steps": int(x[-1]) if len(x) else 0,
                     "final_sr_smoothed": round(float(ys[-1]), 3) if len(ys) else None,
+                    "first_and_last_sixth": sixths(Path(path)),
                 }
             )
         )
