@@ -41,41 +41,30 @@ END_CUE_M = 0.3
 """``straight-end-cue``: the route is emptied when the goal is nearer than this, metres."""
 
 
-class EndCue:
-    """A policy fed the straight route with its mask emptied near the goal (a map route's end)."""
+class RouteSwap:
+    """A policy fed its view with the route rewritten by ``swap`` (obs dict -> obs dict)."""
 
-    def __init__(self, policy: Any):
-        self.policy = policy
+    def __init__(self, policy: Any, swap: Callable[[dict[str, torch.Tensor]], dict[str, torch.Tensor]]):
+        self.policy, self.swap = policy, swap
 
     def reset(self, done: torch.Tensor) -> None:
         """Forget the recurrent state of envs whose episode restarts."""
         self.policy.reset(done)
 
     def act(self, view: PolicyView, ids: torch.Tensor | None = None) -> torch.Tensor:
-        """The policy's command with the route emptied where the goal is within ``END_CUE_M``."""
-        obs = {key: view[key] for key in view}
-        route, mask = obs["route"], obs["route_mask"].bool()
-        length = (torch.linalg.norm(route[..., 2:] - route[..., :2], dim=-1) * mask).sum(-1)
-        near = length < END_CUE_M
-        obs["route"] = route * (~near)[:, None, None]
-        obs["route_mask"] = (mask & ~near[:, None]).to(obs["route_mask"].dtype)
-        return self.policy.act(PolicyView(obs), ids=ids)
+        """The policy's command on the rewritten view."""
+        return self.policy.act(PolicyView(self.swap({key: view[key] for key in view})), ids=ids)
 
 
-class ReplannedRoute:
-    """A policy fed the route of a planner that replans on the camera's costmap (the teacher's)."""
-
-    def __init__(self, policy: SpecialistPolicy, env: NavVecEnv):
-        self.policy, self.planner = policy, Teacher(env)
-
-    def reset(self, done: torch.Tensor) -> None:
-        """Forget the recurrent state of envs whose episode restarts (the planner replans itself)."""
-        self.policy.reset(done)
-
-    def act(self, view: PolicyView, ids: torch.Tensor | None = None) -> torch.Tensor:
-        """The policy's command with the planner's route in place of the simulator's."""
-        obs = self.planner.with_planned_route({key: view[key] for key in view})
-        return self.policy.act(PolicyView(obs), ids=ids)
+def end_cue(obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """``obs`` with the route emptied where the route (the straight line) is under ``END_CUE_M``."""
+    route, mask = obs["route"], obs["route_mask"].bool()
+    near = (torch.linalg.norm(route[..., 2:] - route[..., :2], dim=-1) * mask).sum(-1) < END_CUE_M
+    return {
+        **obs,
+        "route": route * (~near)[:, None, None],
+        "route_mask": (mask & ~near[:, None]).to(obs["route_mask"].dtype),
+    }
 
 
 def main() -> None:
@@ -103,11 +92,13 @@ def main() -> None:
     makers: dict[str, Callable[[NavVecEnv], object]] = {
         "mean": mean,
         "straight": mean,
-        "straight-end-cue": lambda env: EndCue(mean(env)),
+        "straight-end-cue": lambda env: RouteSwap(mean(env), end_cue),
     }
     if spec is not None:
         makers["sampled"] = lambda env: SpecialistPolicy(spec, env.num_envs, sampled=True)
-        makers["replanned"] = lambda env: ReplannedRoute(SpecialistPolicy(spec, env.num_envs), env)
+        makers["replanned"] = lambda env: RouteSwap(
+            SpecialistPolicy(spec, env.num_envs), Teacher(env).with_planned_route
+        )
     for mode in args.modes.split(","):
         if mode not in makers:
             parser.error(f"--modes: {mode!r} needs a specialist run folder (known here: {', '.join(makers)})")

@@ -1,12 +1,13 @@
 r"""Failed episodes of a policy, drawn top-down on the world and its map (a PNG gallery).
 
 Runs the policy on one scene family as the benchmark does (the preset's camera, the default
-task, or ``--route``) until ``--failures`` episodes have failed (only those whose map route is blocked, with
-``--blocked``), then draws each: the true obstacles the map also has (grey), those it misses
-(red: unmapped or moved), those it shows where nothing stands (blue: a moved object's old
-place), the route planned at the start (green dashes), the robot's path (blue line) and the
-goal; under each, the camera image five control steps before the end. Prints one JSON line
-with the episode counts and the outcomes of the failures.
+task, or ``--route``) until ``--failures`` episodes have failed (only those whose map route is
+blocked, with ``--blocked``), then draws each on the simulator's own map picture
+(``compass.sim.viz.drawing.map_background``: what blocks the robot, what the building's map
+misses, what it shows where nothing stands), with the route planned at the start (green
+dashes), the robot's path (blue line) and the goal; under each, the camera image five control
+steps before the end. Prints one JSON line with the episode counts and the outcomes of the
+failures.
 
     python benchmarks/failure_gallery.py --policy runs/standard/rl/h1 --embodiment h1 \
         --scene office --blocked --failures 6 --out docs/img/failures_h1_office.png
@@ -24,7 +25,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
-from matplotlib.patches import Patch
 
 from compass import threads
 from compass.eval.evaluate import closed_loop
@@ -33,6 +33,7 @@ from compass.policies.loading import load
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 from compass.sim.env import NavVecEnv
 from compass.sim.simcfg import SimCfg
+from compass.sim.viz.drawing import map_background, map_legend_handles
 
 OUTCOMES = ("success", "collision", "fall", "time_outs")
 LOOK_BACK = 5
@@ -71,10 +72,14 @@ def collect(env: NavVecEnv, policy, failures: int, blocked_only: bool, max_steps
                     "image": images[i][0],
                 }
             )
-        shown = [e for e in episodes if e["outcome"] != "success" and (e["blocked"] or not blocked_only)]
-        if len(shown) >= failures:
+        if len(failed(episodes, blocked_only)) >= failures:
             break
     return episodes
+
+
+def failed(episodes: list[dict], blocked_only: bool) -> list[dict]:
+    """The failed episodes (with ``blocked_only``: those whose map route is blocked)."""
+    return [e for e in episodes if e["outcome"] != "success" and (e["blocked"] or not blocked_only)]
 
 
 def draw(env: NavVecEnv, shown: list[dict], out: Path) -> None:
@@ -83,15 +88,15 @@ def draw(env: NavVecEnv, shown: list[dict], out: Path) -> None:
     fig, axes = plt.subplots(2, k, figsize=(3.6 * k, 7.4), squeeze=False, layout="constrained")
     for j, e in enumerate(shown):
         inst = env.instances[e["instance"]]
-        world, mapped = inst.omap.occupied, inst.map.occupied
-        img = np.ones((*world.shape, 3))
-        img[world & mapped] = (0.35, 0.35, 0.35)
-        img[world & ~mapped] = (0.9, 0.15, 0.15)
-        img[~world & mapped] = (0.55, 0.75, 1.0)
-        h, w = world.shape
+        h, w = inst.omap.shape
         x0, y0, res = inst.omap.origin[0], inst.omap.origin[1], inst.omap.resolution
         ax = axes[0, j]
-        ax.imshow(img, origin="lower", extent=(x0, x0 + w * res, y0, y0 + h * res), interpolation="nearest")
+        ax.imshow(
+            map_background(inst, env),
+            origin="lower",
+            extent=(x0, x0 + w * res, y0, y0 + h * res),
+            interpolation="nearest",
+        )
         if e["route"] is not None:
             ax.plot(e["route"][:, 0], e["route"][:, 1], "--", color="tab:green", lw=1.2)
         p = e["path"]
@@ -111,13 +116,11 @@ def draw(env: NavVecEnv, shown: list[dict], out: Path) -> None:
         axes[1, j].set_title(f"camera, {LOOK_BACK} steps before the end", fontsize=9)
         axes[1, j].axis("off")
     keys = [
-        Patch(fc=(0.35, 0.35, 0.35), label="on the map and in the world"),
-        Patch(fc=(0.9, 0.15, 0.15), label="not on the map (unmapped / moved)"),
-        Patch(fc=(0.55, 0.75, 1.0), label="on the map only (a moved object's old place)"),
+        *map_legend_handles(env),
         plt.Line2D([], [], ls="--", color="tab:green", label="route at the start"),
         plt.Line2D([], [], color="tab:blue", label="robot's path (x: end)"),
     ]
-    fig.legend(handles=keys, loc="lower center", ncol=5, fontsize=9, bbox_to_anchor=(0.5, -0.04))
+    fig.legend(handles=keys, loc="lower center", ncol=6, fontsize=9, bbox_to_anchor=(0.5, -0.04))
     fig.suptitle(f"{env.embodiment.name} on {env.cfg.scene}: failed episodes", fontsize=12)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=80, bbox_inches="tight")
@@ -157,8 +160,7 @@ def main() -> None:
     policy = closed_loop(loaded_factory(load(args.policy))(env))
     with torch.no_grad():
         episodes = collect(env, policy, args.failures, args.blocked, args.max_steps)
-    shown = [e for e in episodes if e["outcome"] != "success" and (e["blocked"] or not args.blocked)]
-    shown = shown[: args.failures]
+    shown = failed(episodes, args.blocked)[: args.failures]
     blocked = [e for e in episodes if e["blocked"]]
     print(
         json.dumps(

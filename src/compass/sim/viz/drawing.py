@@ -149,13 +149,21 @@ class TopDownMap:
         self.goal_zone.set_center((float(goal[0]), float(goal[1])))
 
 
-def _legend_handles(env: NavVecEnv) -> list[Artist]:
-    emb, seg = env.embodiment, env.cfg.segment_length
+def map_legend_handles(env: NavVecEnv) -> list[Artist]:
+    """Legend entries of ``map_background``'s colours."""
+    emb = env.embodiment
     return [
         Patch(fc=np.array(_OCCUPIED) / 255, label=f"blocks {emb.name} (below {emb.height:g} m)"),
         Patch(fc=np.array(_MARGIN) / 255, label="too close for the centre"),
         Patch(fc=np.array(_UNMAPPED) / 255, label="not on the building's map"),
         Patch(fc=np.array(_PHANTOM) / 255, label="on the map, not there"),
+    ]
+
+
+def _legend_handles(env: NavVecEnv) -> list[Artist]:
+    seg = env.cfg.segment_length
+    return [
+        *map_legend_handles(env),
         Patch(fc=_ROBOT, ec="navy", label="footprint + heading"),
         Patch(fc=(*_FOV, 0.3), ec=_FOV, label="camera field of view"),
         Line2D([], [], color=_GOAL, ls=":", marker=".", label=f"route ({seg:g} m segments)"),
