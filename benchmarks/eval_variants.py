@@ -30,7 +30,7 @@ import torch
 
 from compass import threads
 from compass.eval.cells import evaluate_preset_scene
-from compass.eval.evaluate import PolicyView
+from compass.eval.evaluate import PolicyView, sensors_of
 from compass.policies.closed_loop import SpecialistPolicy, loaded_factory
 from compass.policies.loading import load
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
@@ -46,6 +46,8 @@ class RouteSwap:
 
     def __init__(self, policy: Any, swap: Callable[[dict[str, torch.Tensor]], dict[str, torch.Tensor]]):
         self.policy, self.swap = policy, swap
+        self.sensors = sensors_of(policy)
+        """The wrapped policy's sensors: ``evaluate`` lets this view, and so the policy, read them."""
 
     def reset(self, done: torch.Tensor) -> None:
         """Forget the recurrent state of envs whose episode restarts."""
@@ -53,7 +55,7 @@ class RouteSwap:
 
     def act(self, view: PolicyView, ids: torch.Tensor | None = None) -> torch.Tensor:
         """The policy's command on the rewritten view."""
-        return self.policy.act(PolicyView(self.swap({key: view[key] for key in view})), ids=ids)
+        return self.policy.act(PolicyView(self.swap({key: view[key] for key in view}), self.sensors), ids=ids)
 
 
 def end_cue(obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

@@ -233,3 +233,35 @@ def test_the_simulators_batched_straight_route_equals_the_runtimes(open_scene):
         np.testing.assert_allclose(route[i].numpy(), want_route, atol=1e-5)
     assert not mask[0].any() and mask[1].all()
     env.close()
+
+
+def test_the_straight_route_ends_once_the_robot_passes_the_goal_in_the_simulator_and_the_runtime(
+    echo_model, open_scene
+):
+    """A map route empties at its path's end; the straight route empties where the robot passes
+    the goal (``passed_end``) and stays empty coming back, in ``NavVecEnv`` and ``Navigator`` alike."""
+    env = make_env(open_scene, render=False, route="straight")
+    nav = Navigator(echo_model, "carter")
+    start, goal = [2.0, 6.0, 0.0], [6.0, 6.0, 0.0]
+    env.place([0], torch.tensor([start]), torch.tensor([goal]), instance=0)
+    nav.set_goal(goal)
+    xs = [2.0, 4.0, 5.8, 6.1, 6.4, 5.9, 5.7]  # up to the goal, 0.1 and 0.4 m past it, back before it
+    masks = []
+    for k, x in enumerate(xs):
+        pose = [x, 6.2, math.pi if k >= 5 else 0.0]  # 0.2 m beside the line; turned round on the way back
+        env.pose[0] = torch.tensor(pose)
+        sim_mask = env.observe()["route_mask"][0].numpy()
+        assert nav.step(RGB, (0.0, 0.0, 0.0), np.array(pose), 0.1 * k).ok
+        np.testing.assert_array_equal(_fed(nav)[1], sim_mask)
+        masks.append(bool(sim_mask.any()))
+    assert masks == [True, True, True, False, False, False, False]
+    # a new goal starts a new line from where the robot is
+    nav.set_goal((6.0, 9.0, 0.0))
+    assert nav.step(RGB, (0.0, 0.0, 0.0), np.array([5.7, 6.2, 0.0]), 1.0).ok
+    assert _fed(nav)[1].any()
+    env.goal[0] = torch.tensor([6.0, 9.0, 0.0])
+    assert env.observe()["route_mask"][0].any()
+    # far beside the goal, past its line, the route still leads to it
+    env.place([0], torch.tensor([start]), torch.tensor([goal]), instance=0)
+    env.pose[0] = torch.tensor([6.5, 8.0, 0.0])
+    assert env.observe()["route_mask"][0].any()

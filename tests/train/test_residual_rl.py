@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
 import torch
 from safetensors.torch import load_file
 from tensordict import TensorDict
 
+from compass.config import ConfigError
+from compass.eval.evaluate import PolicyView, sensors_of
+from compass.models.residual import depth_scan_size
+from compass.policies.closed_loop import SpecialistPolicy
 from compass.policies.loading import load_base_policy, load_specialist
 from compass.policies.runs import latest_checkpoint, read_meta
+from compass.policies.steps import build_step
 from compass.presets import get_preset
 from compass.sim.simcfg import SimCfg
 from compass.train.config import ResidualPPOCfg
@@ -36,6 +42,48 @@ def test_composite_equals_base_at_initialisation(tiny_base_run, open_scene):
     assert torch.equal(actor.mlp[1].weight, base.command_head[0].weight)
     actor(obs, stochastic_output=True)
     assert torch.allclose(actor.output_std, torch.full((4, 3), 0.1))
+
+
+def test_a_depth_seeing_actor_starts_at_the_base_and_reads_the_scan_of_the_image(
+    tiny_base_run, open_scene, tmp_path
+):
+    """``depth_actor_pool``: the actor's ``depth_scan`` is the log min-pooled depth image, zero-weighted
+    at first (a_res = 0); the trained run loads with it, evaluates with depth declared, and does not export."""
+    base = load_base_policy(tiny_base_run)
+    sim = SimCfg(num_envs=4, scene=open_scene, embodiment="h1", pool_size=1, camera=TINY_CAMERA)
+    env = ResidualNavEnv(sim, base, depth_pool=4)
+    cfg = ResidualPPOCfg(num_envs=4, depth_actor_pool=4)
+    actor, _ = build_models(env, base, cfg)
+    obs = env.get_observations()
+    depth = env._obs["depth"]
+    h, w = depth.shape[1:]
+    assert obs["depth_scan"].shape == (4, depth_scan_size(h, w, 4))
+    block = depth[0, :4, :4].min().clamp_min(0.1).log()  # the first scan cell: the nearest depth of its block
+    assert torch.isclose(obs["depth_scan"][0, 0], block)
+    assert actor.obs_groups == ["policy", "depth_scan"]
+    assert torch.equal(actor(obs), torch.zeros(4, 3))
+    with torch.no_grad():  # a trained actor's scan weights: the command then depends on the depth
+        actor.mlp[0].weight[:, -obs["depth_scan"].shape[1] :].normal_()
+        actor.mlp[-1].weight.normal_()
+    nearer = obs.clone()
+    nearer["depth_scan"] = nearer["depth_scan"] - 1.0
+    assert not torch.allclose(actor(obs), actor(nearer))
+    out = train_residual(
+        tiny_base_run,
+        tmp_path / "rl",
+        dataclasses.replace(cfg, scene=open_scene, pool_size=1, steps_per_env=2, iterations=1),
+        show_progress=False,
+    )
+    spec = load_specialist(out)
+    assert spec.cfg.depth_pool == 4 and spec.actor.obs_dim == actor.obs_dim
+    policy = SpecialistPolicy(spec, 4)
+    assert policy.sensors == ("depth",)
+    raw = env.sim.observe()
+    with pytest.raises(KeyError, match="privileged"):
+        policy.act(PolicyView(raw))  # without depth declared the evaluator refuses it
+    assert policy.act(PolicyView(raw, sensors_of(policy))).shape == (4, 3)
+    with pytest.raises(ConfigError, match="depth"):
+        build_step(out, None)
 
 
 def test_a_replanned_route_feeds_the_base_the_way_round_an_unmapped_bin(tiny_base_run, tmp_path):

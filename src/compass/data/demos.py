@@ -142,7 +142,7 @@ def _run(
         path = teacher.path_ahead()
         route, mask = obs["route"], obs["route_mask"]
         if not planned.all():
-            s_route, s_mask = env.straight_route(env.pose, env.goal)
+            s_route, s_mask = env.line_route()
             sel = torch.from_numpy(planned)
             route = torch.where(sel[:, None, None], route, s_route)
             mask = torch.where(sel[:, None], mask, s_mask)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import inspect
 import json
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -23,7 +23,7 @@ import torch
 from compass.files import atomic_output
 from compass.policies.closed_loop import Policy
 from compass.progress import progress_bar
-from compass.sim.env import POLICY_KEYS, NavVecEnv
+from compass.sim.env import POLICY_KEYS, SENSOR_KEYS, NavVecEnv
 from compass.sim.simcfg import CameraCfg, SimCfg
 
 PAPER_TRIALS = 640
@@ -39,21 +39,34 @@ def _takes_ids(policy: Policy) -> bool:
 
 
 class PolicyView(Mapping[str, torch.Tensor]):
-    """Read-only view of an observation dict that only exposes ``POLICY_KEYS``."""
+    """Read-only view of an observation dict that only exposes ``POLICY_KEYS`` (+ ``sensors``).
 
-    def __init__(self, obs: Mapping[str, torch.Tensor]):
+    ``sensors``: the ``SENSOR_KEYS`` the policy declares it reads (``sensors_of``), e.g.
+    ``("depth",)`` for a specialist whose actor sees the depth image.
+    """
+
+    def __init__(self, obs: Mapping[str, torch.Tensor], sensors: Sequence[str] = ()):
+        unknown = set(sensors) - set(SENSOR_KEYS)
+        if unknown:
+            raise KeyError(f"{sorted(unknown)}: not sensors a robot can have (those are {SENSOR_KEYS})")
         self._obs = obs
+        self._keys = (*POLICY_KEYS, *sensors)
 
     def __getitem__(self, key: str) -> torch.Tensor:
-        if key not in POLICY_KEYS:
+        if key not in self._keys:
             raise KeyError(f"'{key}' is privileged: a deployed policy cannot read it")
         return self._obs[key]
 
     def __iter__(self) -> Iterator[str]:
-        return iter(k for k in POLICY_KEYS if k in self._obs)
+        return iter(k for k in self._keys if k in self._obs)
 
     def __len__(self) -> int:
-        return sum(1 for k in POLICY_KEYS if k in self._obs)
+        return sum(1 for k in self._keys if k in self._obs)
+
+
+def sensors_of(policy: object) -> tuple[str, ...]:
+    """The sensor keys beyond ``POLICY_KEYS`` that ``policy`` reads (its ``sensors``, default none)."""
+    return tuple(getattr(policy, "sensors", ()))
 
 
 @dataclass
@@ -138,6 +151,7 @@ def evaluate_scene(
     env = NavVecEnv(cfg)
     policy = make_policy(env)
     takes_ids = _takes_ids(policy)
+    sensors = sensors_of(policy)
     counting = torch.ones(n, dtype=torch.bool)
     started = n
     records: list[dict[str, Any]] = []
@@ -145,7 +159,7 @@ def evaluate_scene(
     policy.reset(torch.ones(n, dtype=torch.bool))
     bar = progress_bar(show=show_progress, total=trials, desc=cell_label(embodiment, scene), leave=False)
     while counting.any():
-        view = PolicyView(obs)
+        view = PolicyView(obs, sensors)
         with torch.no_grad():
             if takes_ids and not counting.all():
                 actions = policy.act(view, ids=torch.nonzero(counting).flatten())  # type: ignore[call-arg]
@@ -265,8 +279,9 @@ def closed_loop(policy: Policy) -> Callable[[Mapping[str, torch.Tensor], NavVecE
         if fresh.any():
             policy.reset(fresh)
         with torch.no_grad():
-            return policy.act(PolicyView(obs))
+            return policy.act(PolicyView(obs, sensors))
 
+    sensors = sensors_of(policy)
     return act
 
 

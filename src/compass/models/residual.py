@@ -1,8 +1,9 @@
 """Residual actor-critic for stage 2, as rsl_rl models.
 
-The actor maps the residual state p_hat = [p_t, goal heading] to a residual command:
-a linear projection from p_hat (initialised to the identity on p_t and zero on the goal
-heading, so the copied layers start from the base's own features), then a copy of the base
+The actor maps the residual state p_hat = [p_t, goal heading] (and, with a depth scan, the
+log depth image min-pooled to a coarse grid, ``depth_scan``) to a residual command:
+a linear projection from its input (initialised to the identity on p_t and zero on the goal
+heading and the scan, so the copied layers start from the base's own features), then a copy of the base
 policy's command head with its last layer zeroed, so at initialisation ``a_res = 0`` exactly
 and base + residual equals the base.
 The Gaussian has a state-independent std (init 0.1). The critic is an MLP on p_hat, or a
@@ -25,7 +26,11 @@ from compass.models.world_model import BaseNavigator
 
 
 class ResidualActor(MLPModel):
-    """rsl_rl actor whose network is [Linear(p_hat -> p), base command head (last layer zeroed)]."""
+    """rsl_rl actor whose network is [Linear(input -> p), base command head (last layer zeroed)].
+
+    Its input is the observation groups ``obs_groups[obs_set]``: ``policy`` (p_hat) first, then
+    ``depth_scan`` for an actor that sees depth.
+    """
 
     def __init__(
         self,
@@ -70,6 +75,25 @@ def min_pool(depth: torch.Tensor, k: int) -> torch.Tensor:
     return depth if k <= 1 else -F.max_pool2d(-depth, k, ceil_mode=True)
 
 
+def log_depth(depth: torch.Tensor, pool: int) -> torch.Tensor:
+    """(N, H, W) depth in metres -> (N, 1, h, w) log depth, min-pooled ``pool`` x, 0.1 m floor.
+
+    The one depth preprocessing of stage 2: the depth critic's CNN input, and flattened
+    (``depth_scan``) the depth-seeing residual actor's.
+    """
+    return torch.log(min_pool(depth.float()[:, None], pool).clamp_min(0.1))
+
+
+def depth_scan(depth: torch.Tensor, pool: int) -> torch.Tensor:
+    """(N, H, W) depth -> (N, ceil(H/pool) * ceil(W/pool)): ``log_depth`` flattened."""
+    return log_depth(depth, pool).flatten(1)
+
+
+def depth_scan_size(height: int, width: int, pool: int) -> int:
+    """Features of ``depth_scan`` for an H x W image."""
+    return -(-height // pool) * -(-width // pool)
+
+
 class DepthCritic(nn.Module):
     """Value function on the privileged depth image (N, H, W) concatenated with p_hat."""
 
@@ -108,7 +132,7 @@ class DepthCritic(nn.Module):
         stochastic_output: bool = False,
     ) -> torch.Tensor:
         """Value (N, 1)."""
-        depth = torch.log(min_pool(obs["depth"].float()[:, None], self.pool).clamp_min(0.1))
+        depth = log_depth(obs["depth"], self.pool)
         vec = [obs[g] for g in self.obs_groups if g != "depth"]
         return self.head(torch.cat([self.cnn(depth), *vec], -1))
 

@@ -15,7 +15,7 @@ import torch
 from tensordict import TensorDict
 
 from compass.models.world_model import BaseNavigator, StepOutput, WorldState
-from compass.policies.compose import compose, residual_input
+from compass.policies.compose import actor_input, compose, residual_input
 from compass.policies.loading import LoadedGeneralist, LoadedPolicy, Specialist, embedding_for, load
 from compass.sim.embodiments import Embodiment
 from compass.sim.env import NavVecEnv
@@ -96,6 +96,9 @@ class SpecialistPolicy:
         self.base = BasePolicy(specialist.base, num_envs)
         self.actor = specialist.actor
         self.residual = specialist.cfg.residual
+        self.depth_pool = specialist.cfg.depth_pool
+        self.sensors = ("depth",) if self.depth_pool > 0 else ()
+        """Sensor keys beyond the camera image this policy reads (``compass.sim.env.SENSOR_KEYS``)."""
         self.sampled = sampled
 
     def reset(self, mask: torch.Tensor) -> None:
@@ -105,15 +108,15 @@ class SpecialistPolicy:
     def _step(
         self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None
     ) -> tuple[torch.Tensor, TensorDict]:
-        """The command of the rows ``ids`` (a_base + a_res) and the actor's input p_hat."""
+        """The command of the rows ``ids`` (a_base + a_res) and the actor's input (p_hat, depth scan)."""
         out = self.base.step(obs, ids)
-        p_hat = _p_hat(out, obs, ids)
-        td = TensorDict({"policy": p_hat}, batch_size=[p_hat.shape[0]])
+        rows = obs if ids is None else {key: obs[key][ids] for key in ("goal_heading", "depth") if key in obs}
+        td = actor_input(out.policy_state, rows, self.depth_pool)
         return compose(out.action, self.actor(td, stochastic_output=self.sampled), self.residual), td
 
     @torch.no_grad()
     def act(self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None = None) -> torch.Tensor:
-        """Base command plus the residual computed from p_hat = [p_t, goal heading]."""
+        """Base command plus the residual computed from p_hat = [p_t, goal heading] (+ the depth scan)."""
         return _scatter(self._step(obs, ids)[0], ids, self.base.state.h.shape[0])
 
     @torch.no_grad()

@@ -2,12 +2,31 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import torch
+from tensordict import TensorDict
+
+from compass.models.residual import depth_scan
 
 
 def residual_input(policy_state: torch.Tensor, goal_heading: torch.Tensor) -> torch.Tensor:
     """p_hat = [p_t, goal heading] (N, P + 2): the residual actor's and the generalist's input."""
     return torch.cat([policy_state, goal_heading], -1)
+
+
+def actor_input(
+    policy_state: torch.Tensor, obs: Mapping[str, torch.Tensor], depth_pool: int = 0
+) -> TensorDict:
+    """The residual actor's observation groups (``obs`` rows match p_t's).
+
+    ``policy`` = p_hat, and with ``depth_pool`` > 0 ``depth_scan`` = the log depth image
+    min-pooled ``depth_pool`` x.
+    """
+    groups = {"policy": residual_input(policy_state, obs["goal_heading"])}
+    if depth_pool > 0:
+        groups["depth_scan"] = depth_scan(obs["depth"], depth_pool)
+    return TensorDict(groups, batch_size=[policy_state.shape[0]])
 
 
 def compose(base_action: torch.Tensor, residual_action: torch.Tensor, residual: bool = True) -> torch.Tensor:

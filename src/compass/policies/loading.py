@@ -26,7 +26,7 @@ from compass.models.generalist import (
     onehot_embedding,
     physical_embedding,
 )
-from compass.models.residual import ResidualActor
+from compass.models.residual import ResidualActor, depth_scan_size
 from compass.models.world_model import BaseNavigator
 from compass.policies.runs import CheckpointError, load_checkpoint, load_weights, resolve_checkpoint
 from compass.sim.bodies import FEATURE_NORM
@@ -69,6 +69,8 @@ class SpecialistSpec:
     """a_base + a_res (True) or a_res alone (RL from scratch)."""
     route: Literal["planned", "oracle", "straight"]
     """The route it was trained on (``SimCfg.route``)."""
+    depth_pool: int = 0
+    """> 0: its actor also sees the depth image min-pooled this much (``ResidualPPOCfg.depth_actor_pool``)."""
 
 
 @dataclass
@@ -81,11 +83,17 @@ class Specialist:
     camera: CameraCfg
 
 
-def residual_actor(base: BaseNavigator, residual: bool, init_std: float = 0.1) -> ResidualActor:
-    """A residual actor for ``base`` (p_hat of size policy_dim + 2), untrained."""
-    obs = TensorDict({"policy": torch.zeros(1, base.cfg.policy_dim + 2)}, batch_size=[1])
+def residual_actor(
+    base: BaseNavigator, residual: bool, init_std: float = 0.1, depth_pool: int = 0
+) -> ResidualActor:
+    """A residual actor for ``base`` (p_hat of size policy_dim + 2, + the depth scan), untrained."""
+    groups = {"policy": torch.zeros(1, base.cfg.policy_dim + 2)}
+    if depth_pool > 0:
+        size = depth_scan_size(base.cfg.image_height, base.cfg.image_width, depth_pool)
+        groups["depth_scan"] = torch.zeros(1, size)
+    obs = TensorDict(groups, batch_size=[1])
     return ResidualActor(
-        obs, {"actor": ["policy"]}, "actor", 3, base, init_std=init_std, zero_last_layer=residual
+        obs, {"actor": list(groups)}, "actor", 3, base, init_std=init_std, zero_last_layer=residual
     )
 
 
@@ -105,7 +113,7 @@ def _specialist(ckpt: Path, meta: dict[str, Any]) -> Specialist:
             route=cast(Literal["planned", "oracle", "straight"], str(config.get("route", "planned"))),
         )
     base = load_base_policy(meta["base"])
-    actor = residual_actor(base, spec.residual)
+    actor = residual_actor(base, spec.residual, depth_pool=spec.depth_pool)
     load_weights(ckpt, actor, prefix="actor.")
     return Specialist(base.eval(), actor.eval(), spec, from_dict(CameraCfg, meta["camera"]))
 

@@ -157,6 +157,12 @@ def build_step(policy_dir: str | Path, embodiment: str | Path | None) -> tuple[B
             raise ConfigError(
                 f"{policy_dir}: this specialist was trained for '{spec.cfg.embodiment}', not '{emb.name}'"
             )
+        if spec.cfg.depth_pool > 0:
+            raise ConfigError(
+                f"{policy_dir}: this specialist's actor also sees the depth image "
+                f"(depth_actor_pool={spec.cfg.depth_pool}); the ONNX step has no depth input, so it "
+                "cannot be exported: train it with depth_actor_pool=0"
+            )
         emb = get_embodiment(spec.cfg.embodiment)
         step = SpecialistStep(loaded.base, spec.actor, spec.cfg.residual)
     elif loaded.generalist is not None:

@@ -15,7 +15,7 @@ import numpy as np
 
 from compass.interface import FORMAT, STEP_OUTPUTS
 from compass.sim.embodiments import Embodiment, get_embodiment
-from compass.sim.route import advance, path_segments, straight_route
+from compass.sim.route import advance, passed_end, path_segments, straight_route
 
 __all__ = ["FORMAT", "MAX_POSITION_M", "Command", "ModelInfo", "Navigator", "Status", "straight_route"]
 
@@ -214,6 +214,10 @@ class Navigator:
         """Index of the path point the robot last was nearest to (never moves backwards)."""
         self.route_error: str | None = None
         """Why the last ``set_route`` was rejected; ``step`` stops until a valid route or goal."""
+        self.line_start: np.ndarray | None = None
+        """Without a route: where the straight line to the goal started (the first pose after it came)."""
+        self.line_ended = False
+        """Without a route: the robot has passed the goal (``passed_end``, latched as in the simulator)."""
         self.reset()
 
     def reset(self) -> None:
@@ -265,8 +269,9 @@ class Navigator:
         self.route_error = None
 
     def clear_route(self) -> None:
-        """Back to the straight line to the goal (also forgets a rejected route)."""
+        """Back to the straight line to the goal, from here (also forgets a rejected route)."""
         self.path, self.progress, self.route_error = None, 0, None
+        self.line_start, self.line_ended = None, False
 
     def route_inputs(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The model's ``route`` (S, 4) float32 and ``route_mask`` (S,) bool at ``pose`` (x, y, yaw).
@@ -279,7 +284,10 @@ class Navigator:
         if self.path is None:
             if self.goal is None:
                 raise ValueError("no goal: call set_goal first")
-            return straight_route(pose, self.goal, segments, length)
+            if self.line_start is None:
+                self.line_start = pose[:2].copy()
+            self.line_ended = self.line_ended or bool(passed_end(pose, self.line_start, self.goal))
+            return straight_route(pose, self.goal, segments, length, np.bool_(self.line_ended))
         self.progress = advance(self.path, self.progress, pose)
         return path_segments(self.path, self.progress, pose, segments, length)
 

@@ -21,7 +21,8 @@ key                shape / dtype       meaning
 ``route_mask``     (N, 10) bool        which route segments are real
 ``goal_heading``   (N, 2) float32      (cos, sin) of goal yaw minus robot yaw
 ``prev_action``    (N, 3) float32      last (clipped) command
-``depth``          (N, H, W) float32   privileged: z-depth in metres, 0.1-20
+``depth``          (N, H, W) float32   sensor: z-depth in metres, 0.1-20 (an RGB-D camera's;
+                                       only policies that declare it may read it)
 ``semantics``      (N, H, W) uint8     privileged: ``SemanticClass`` labels
 ``pose``           (N, 3) float32      privileged: (x, y, yaw) in the scene frame
 ``goal``           (N, 3) float32      privileged: goal (x, y, yaw) in the scene frame
@@ -44,14 +45,17 @@ from compass.sim.occupancy import traversal_radius
 from compass.sim.planner import RoutePlanner
 from compass.sim.raycast import RayEngine, World, make_ray_engine
 from compass.sim.rewards import REWARD_TERMS, StepState
-from compass.sim.route import straight_route
+from compass.sim.route import passed_end, straight_route
 from compass.sim.simcfg import SimCfg
 from compass.sim.tasks import draw_task
 
 POLICY_KEYS = ("rgb", "speed", "route", "route_mask", "goal_heading", "prev_action")
 """Observations a real robot has; policies may read only these."""
 PRIVILEGED_KEYS = ("depth", "semantics", "pose", "goal")
-"""Observations only a simulator has (critics, teachers, tests)."""
+"""Observations a policy may not read unless declared (critics, teachers, tests read them)."""
+SENSOR_KEYS = ("depth",)
+"""Privileged keys a robot does have with the right sensor (an RGB-D camera): a policy that
+lists one in its ``sensors`` (e.g. a specialist whose actor sees depth) may read it."""
 
 
 class NavVecEnv:
@@ -80,6 +84,12 @@ class NavVecEnv:
         self.route_blocked = torch.zeros(n, dtype=torch.bool)
         """Whether each episode's straight start->goal line is blocked (the goal needs a detour)."""
         self.map_blocked = torch.zeros(n, dtype=torch.bool)
+        self.line_start = torch.zeros(n, 2)
+        """With the straight route: where each env's line to its goal started (its pose when the goal came)."""
+        self.line_goal = torch.full((n, 2), math.nan)
+        """The goal each ``line_start`` belongs to (NaN: not yet observed)."""
+        self.line_ended = torch.zeros(n, dtype=torch.bool)
+        """Whether each env's straight route has ended (``passed_end``, latched until the goal changes)."""
         """With ``route="planned"``: whether the episode's first route, planned on the building's
         map, runs into something the map misses (the camera must find the way round)."""
         self.planner: RoutePlanner | None = None
@@ -127,6 +137,7 @@ class NavVecEnv:
         ids = env_ids.tolist()
         self.map_blocked[env_ids] = False
         self._preplanned[env_ids] = False
+        self.line_goal[env_ids] = math.nan
         for i in ids:
             task = draw_task(
                 self.rng,
@@ -193,6 +204,7 @@ class NavVecEnv:
         self._reset_envs(ids)
         self._preplanned[ids] = False  # the placed task is planned when observed
         self.map_blocked[ids] = False
+        self.line_goal[ids] = math.nan
         if instance is not None:
             self.instance[ids] = instance
         self.pose[ids] = torch.as_tensor(pose, dtype=torch.float32).reshape(-1, 3)
@@ -329,6 +341,21 @@ class NavVecEnv:
         """
         return straight_route(pose, goal, self.cfg.route_segments, self.cfg.segment_length)
 
+    def line_route(self, env_ids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The straight route of all envs (or ``env_ids``), with its end.
+
+        Empty once the robot has passed the goal (``compass.sim.route.passed_end``, latched until
+        the goal changes), as a map route empties at its path's end. The runtime's straight-line
+        fallback keeps the same latch.
+        """
+        ids = slice(None) if env_ids is None else env_ids
+        pose, goal = self.pose[ids], self.goal[ids]
+        new = ~(goal[:, :2] == self.line_goal[ids]).all(1)  # a new goal: its line starts here
+        start = torch.where(new[:, None], pose[:, :2], self.line_start[ids])
+        ended = (self.line_ended[ids] & ~new) | passed_end(pose, start, goal)
+        self.line_start[ids], self.line_goal[ids], self.line_ended[ids] = start, goal[:, :2], ended
+        return straight_route(pose, goal, self.cfg.route_segments, self.cfg.segment_length, ended)
+
     def camera_poses(self, env_ids: torch.Tensor | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World camera positions (K, 3), yaws (K,) and pitches (K,) including gait motion."""
         ids = slice(None) if env_ids is None else env_ids
@@ -379,7 +406,7 @@ class NavVecEnv:
             )
             route, mask = torch.from_numpy(r), torch.from_numpy(m)
         else:
-            route, mask = self.straight_route(pose, goal)
+            route, mask = self.line_route(env_ids)
         rel = goal[:, 2] - pose[:, 2]
         if env_ids is None and self.parked.any():
             images = self._render_unparked()

@@ -62,13 +62,37 @@ def path_segments(
     return route, mask
 
 
-def straight_route(pose: Any, goal: Any, segments: int, segment_length: float) -> tuple[Any, Any]:
+END_RADIUS_M = 0.5
+"""A straight route ends only once the robot has passed its goal within this distance of it: the
+simulator's success radius (``SimCfg.success_radius``), so the route ends only where stopping counts."""
+
+
+def passed_end(pose: Any, start: Any, goal: Any) -> Any:
+    """Whether a straight route from ``start`` has ended at ``pose``: the robot has passed the goal.
+
+    Passed = the robot's projection on the start -> goal line is at or beyond the goal, within
+    ``END_RADIUS_M`` of it: where a path's progress (``advance``) reaches its last point and
+    ``path_segments`` empties, so the two route kinds end alike (a policy trained on map routes
+    stops there, instead of circling a goal the straight line keeps pointing back to). Callers
+    latch it until the goal changes, as progress never moves backwards. NumPy or torch, batched.
+    """
+    xp = _array_module(pose)
+    pose, start, goal = (xp.asarray(a, dtype=xp.float32) for a in (pose, start, goal))
+    dx, dy = goal[..., 0] - start[..., 0], goal[..., 1] - start[..., 1]
+    rx, ry = pose[..., 0] - goal[..., 0], pose[..., 1] - goal[..., 1]
+    return (dx * rx + dy * ry >= 0) & (rx * rx + ry * ry <= END_RADIUS_M**2)
+
+
+def straight_route(
+    pose: Any, goal: Any, segments: int, segment_length: float, ended: Any = None
+) -> tuple[Any, Any]:
     """Straight route to ``goal`` in the robot frame: (..., S, 4) float32 segments and (..., S) mask.
 
     ``pose`` (..., 3) = (x, y, yaw) and ``goal`` (..., >= 2) are NumPy arrays (the runtime: one
     robot) or torch tensors (the simulator: a batch); the one formula runs on either library,
     so the simulator's straight route and the runtime's fallback are the same rule. Segments
-    of ``segment_length`` along the line (the last one shorter), zero where past the goal.
+    of ``segment_length`` along the line (the last one shorter), zero where past the goal;
+    all zero where ``ended`` (..., bool: the route has ended, ``passed_end`` latched).
     """
     xp = _array_module(pose)
     pose, goal = xp.asarray(pose, dtype=xp.float32), xp.asarray(goal, dtype=xp.float32)
@@ -84,6 +108,8 @@ def straight_route(pose: Any, goal: Any, segments: int, segment_length: float) -
     a = xp.minimum(k * segment_length, length)
     b = xp.minimum((k + 1) * segment_length, length)
     mask = (k * segment_length) < length
+    if ended is not None:
+        mask = mask & ~xp.asarray(ended)[..., None]
     route = xp.concatenate(
         [direction[..., None, :] * a[..., None], direction[..., None, :] * b[..., None]], -1
     )

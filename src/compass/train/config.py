@@ -66,6 +66,10 @@ class ResidualPPOCfg:
     depth_critic: bool = False
     depth_critic_pool: int = 4
     """The depth critic's CNN sees the depth image min-pooled by this factor (1: full size)."""
+    depth_actor_pool: int = 0
+    """0: the residual actor sees p_hat only (the paper's). k >= 1: it also sees the log depth
+    image min-pooled k x (``compass.models.residual.depth_scan``; 4: 16 x 24 for a 64 x 96
+    camera), so running the specialist then needs a depth image as well as the RGB one."""
     goal_distance: tuple[float, float] = (2.0, 5.0)
     """Start-to-goal distance range, metres (the evaluation task's 2-5 m)."""
     curriculum: bool = False

@@ -18,14 +18,14 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from compass.models.world_model import BaseNavigator, WorldState
-from compass.policies.compose import compose, residual_input
+from compass.policies.compose import actor_input, compose
 from compass.sim.env import NavVecEnv
 from compass.sim.simcfg import SimCfg
 from compass.teacher.controller import Teacher
 
 
 class ResidualNavEnv(VecEnv):
-    """rsl_rl view of ``NavVecEnv`` + frozen base; observation groups ``policy`` (+ ``depth``)."""
+    """rsl_rl view of ``NavVecEnv`` + frozen base; observation groups ``policy`` (+ ``depth_scan``, ``depth``)."""
 
     def __init__(
         self,
@@ -34,6 +34,7 @@ class ResidualNavEnv(VecEnv):
         residual: bool = True,
         depth: bool = False,
         replanned: bool = False,
+        depth_pool: int = 0,
     ):
         self.sim = NavVecEnv(cfg)
         self.base = base.eval()
@@ -41,6 +42,8 @@ class ResidualNavEnv(VecEnv):
             p.requires_grad_(False)
         self.residual = residual
         self.depth = depth
+        self.depth_pool = depth_pool
+        """> 0: the actor's ``depth_scan`` group, the depth image min-pooled this much."""
         self.cfg = cfg
         self.num_envs = cfg.num_envs
         self.num_actions = 3
@@ -68,13 +71,15 @@ class ResidualNavEnv(VecEnv):
         self._obs = obs
 
     def get_observations(self) -> TensorDict:
-        """Current observation groups: ``policy`` = p_hat (N, P + 2), ``depth`` if enabled."""
-        groups: dict[str, torch.Tensor] = {
-            "policy": residual_input(self.policy_state, self._obs["goal_heading"])
-        }
+        """Current observation groups.
+
+        ``policy`` = p_hat (N, P + 2), ``depth_scan`` for a depth-seeing actor, ``depth`` (the
+        full image) for the depth critic.
+        """
+        groups = actor_input(self.policy_state, self._obs, self.depth_pool)
         if self.depth:
             groups["depth"] = self._obs["depth"]
-        return TensorDict(groups, batch_size=[self.num_envs])
+        return groups
 
     def composite_action(self, residual_action: torch.Tensor) -> torch.Tensor:
         """What the simulator receives for a residual action."""

@@ -51,7 +51,12 @@ def build_models(
 
     obs = env.get_observations()
     groups = {"critic": ["policy", "depth"] if cfg.depth_critic else ["policy"]}
-    actor = residual_actor(base, cfg.residual, cfg.init_std if cfg.residual else cfg.scratch_init_std)
+    actor = residual_actor(
+        base,
+        cfg.residual,
+        cfg.init_std if cfg.residual else cfg.scratch_init_std,
+        depth_pool=cfg.depth_actor_pool,
+    )
     critic: nn.Module
     if cfg.depth_critic:
         critic = DepthCritic(obs, groups, "critic", 1, pool=cfg.depth_critic_pool)
@@ -116,7 +121,12 @@ def train_residual(
     camera = CameraCfg(base.cfg.image_height, base.cfg.image_width)
     sim_cfg = replace(cfg.sim_cfg(camera), seed=rank.seed(cfg.seed))
     env = ResidualNavEnv(
-        sim_cfg, base, residual=cfg.residual, depth=cfg.depth_critic, replanned=cfg.replanned_route
+        sim_cfg,
+        base,
+        residual=cfg.residual,
+        depth=cfg.depth_critic,
+        replanned=cfg.replanned_route,
+        depth_pool=cfg.depth_actor_pool,
     )
     if rank.main:
         out_dir.mkdir(parents=True, exist_ok=True)  # only once the base and the robot loaded
@@ -125,7 +135,7 @@ def train_residual(
     holder = ActorCritic(actor, critic)
     meta = {
         "kind": "residual",
-        "spec": to_dict(SpecialistSpec(cfg.embodiment, cfg.residual, cfg.route)),
+        "spec": to_dict(SpecialistSpec(cfg.embodiment, cfg.residual, cfg.route, cfg.depth_actor_pool)),
         "config": to_dict(cfg),
         "base": str(base_ckpt.resolve()),
         "camera": to_dict(camera),
