@@ -74,6 +74,28 @@ def test_distill_errors(tmp_path):
         train_distill(tmp_path, tmp_path / "out", DistillCfg(steps=1))
     with pytest.raises(ValueError, match="embedding must be"):
         DistillCfg(embedding="learned")
+    with pytest.raises(ValueError, match="embedding_noise must be >= 0"):
+        DistillCfg(embedding_noise=-0.1)
+    with pytest.raises(ValueError, match="physical embedding only"):
+        DistillCfg(embedding="onehot", embedding_noise=0.1)
+
+
+def test_embedding_noise_makes_the_generalist_less_sensitive_to_its_embedding(tiny_specialist_data, tmp_path):
+    """Noise on e in training: nearby embeddings (a robot it never saw) get nearby commands."""
+    arrays, _ = load_specialist_data(tiny_specialist_data / "h1.h5")
+    p_hat = torch.from_numpy(arrays["p_hat"])
+    e = physical_embedding(get_embodiment("h1"))
+    shifts = 0.1 * torch.randn(16, e.shape[0], generator=torch.Generator().manual_seed(1))
+    spread = {}
+    for noise in (0.0, 0.3):
+        cfg = DistillCfg(steps=300, batch_size=64, lr=3e-3, embedding_noise=noise)
+        g = load_generalist(
+            train_distill(tiny_specialist_data, tmp_path / f"n{noise}", cfg, show_progress=False)
+        )
+        with torch.no_grad():
+            ref, _ = g.model(p_hat, e)
+            spread[noise] = sum(float((g.model(p_hat, e + d)[0] - ref).abs().mean()) for d in shifts)
+    assert spread[0.3] < 0.5 * spread[0.0], spread
 
 
 def test_a_left_out_robots_data_is_absent_from_its_generalist(tiny_specialist_data, tmp_path):

@@ -261,7 +261,12 @@ def cmd_distill(args: argparse.Namespace) -> int:
     from compass.train.distill import train_distill
 
     cfg = DistillCfg(
-        embedding=args.embedding, loss=args.loss, data=args.episodes, steps=args.steps, exclude=args.exclude
+        embedding=args.embedding,
+        loss=args.loss,
+        data=args.episodes,
+        steps=args.steps,
+        exclude=args.exclude,
+        embedding_noise=args.embedding_noise,
     )
     run = train_distill(args.data, args.out, cfg)
     print(f"trained generalist in {run}")

@@ -330,6 +330,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=(),
         help="comma list of robots whose datasets are left out (leave-one-out)",
     )
+    dis.add_argument(
+        "--embedding-noise",
+        type=_share,
+        default=0.0,
+        help="std of noise on each physical-embedding feature in training, in [0, 1] (default 0: none)",
+    )
     dis.set_defaults(handler=handlers.cmd_distill)
 
     ev = commands.add_parser("eval", help="closed-loop SR / WTT of a policy")

@@ -147,10 +147,18 @@ class DistillCfg:
     exclude: tuple[str, ...] = ()
     """Robots whose datasets are left out (leave-one-out: a generalist that never saw them);
     a dataset's robot is its ``embodiment`` attribute, or that file's stem for a YAML robot."""
+    embedding_noise: float = 0.0
+    """Std of Gaussian noise added to each physical-embedding feature (normalised [0, 1] units)
+    of every training row, so the generalist varies smoothly with e between the bodies it saw;
+    0: none (the one-hot embedding takes none)."""
 
     def __post_init__(self) -> None:
         if self.embedding not in ("physical", "onehot"):
             raise ValueError(f"embedding must be 'physical' or 'onehot', got '{self.embedding}'")
+        if not self.embedding_noise >= 0.0:
+            raise ValueError(f"embedding_noise must be >= 0, got {self.embedding_noise}")
+        if self.embedding_noise > 0.0 and self.embedding != "physical":
+            raise ValueError("embedding_noise applies to the physical embedding only")
         if self.loss not in ("kl", "mse"):
             raise ValueError(f"loss must be 'kl' or 'mse', got '{self.loss}'")
         if self.data not in ("all", "good"):

@@ -117,7 +117,10 @@ def train_distill(
     )
     for _ in bar:
         idx = torch.randint(len(p_hat), (cfg.batch_size,), generator=g)
-        mu_s, sigma_s = model(p_hat[idx], emb[idx])
+        e = emb[idx]
+        if cfg.embedding_noise > 0.0:
+            e = e + cfg.embedding_noise * torch.randn(e.shape, generator=g)
+        mu_s, sigma_s = model(p_hat[idx], e)
         if cfg.loss == "kl":
             loss = gaussian_kl(mean_t[idx], std_t[idx], mu_s, sigma_s).mean()
         else:
