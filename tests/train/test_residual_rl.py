@@ -10,6 +10,8 @@ from safetensors.torch import load_file
 from tensordict import TensorDict
 
 from compass.config import ConfigError
+from compass.data.config import SpecialistRecordCfg
+from compass.data.specialists import record_specialist
 from compass.eval.evaluate import PolicyView, sensors_of
 from compass.models.residual import depth_scan_size
 from compass.policies.closed_loop import SpecialistPolicy
@@ -84,6 +86,11 @@ def test_a_depth_seeing_actor_starts_at_the_base_and_reads_the_scan_of_the_image
     assert policy.act(PolicyView(raw, sensors_of(policy))).shape == (4, 3)
     with pytest.raises(ConfigError, match="depth"):
         build_step(out, None)
+    with pytest.raises(ConfigError, match="depth image"):  # a generalist could not imitate it
+        record_specialist(out, tmp_path / "d.h5", SpecialistRecordCfg(episodes=1, num_envs=1))
+    assert not (tmp_path / "d.h5").exists()
+    with pytest.raises(ValueError, match="depth_actor_pool"):
+        ResidualPPOCfg(depth_actor_pool=-1)
 
 
 def test_a_replanned_route_feeds_the_base_the_way_round_an_unmapped_bin(tiny_base_run, tmp_path):

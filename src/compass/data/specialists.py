@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from compass.config import ConfigError
 from compass.data.config import SpecialistRecordCfg
 from compass.data.episodes import EpisodeBuffers, EpisodeWriter, Fields, read_validated, stack_episode
 from compass.policies.closed_loop import SpecialistPolicy
@@ -47,6 +48,12 @@ def record_specialist(
 ) -> Path:
     """Roll out a specialist (deterministic mean) and write its episodes (resumable)."""
     spec = load_specialist(run_dir)
+    if spec.cfg.depth_pool > 0:
+        raise ConfigError(
+            f"{run_dir}: this specialist's actor also sees the depth image "
+            f"(depth_actor_pool={spec.cfg.depth_pool}), which a generalist does not: "
+            "its dataset would teach commands from an input the student never gets"
+        )
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     p_dim = spec.base.cfg.policy_dim + 2

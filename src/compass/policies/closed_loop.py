@@ -110,7 +110,7 @@ class SpecialistPolicy:
     ) -> tuple[torch.Tensor, TensorDict]:
         """The command of the rows ``ids`` (a_base + a_res) and the actor's input (p_hat, depth scan)."""
         out = self.base.step(obs, ids)
-        rows = obs if ids is None else {key: obs[key][ids] for key in ("goal_heading", "depth") if key in obs}
+        rows = obs if ids is None else {key: obs[key][ids] for key in ("goal_heading", *self.sensors)}
         td = actor_input(out.policy_state, rows, self.depth_pool)
         return compose(out.action, self.actor(td, stochastic_output=self.sampled), self.residual), td
 

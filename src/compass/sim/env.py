@@ -337,7 +337,8 @@ class NavVecEnv:
     def straight_route(self, pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Straight-line route in the robot frame: (K, S, 4) segments and (K, S) mask.
 
-        ``compass.sim.route.straight_route`` on the batch: the rule the runtime's fallback uses.
+        ``compass.sim.route.straight_route`` on the batch, without its end (``line_route``
+        adds the end: what observations and the runtime's fallback use).
         """
         return straight_route(pose, goal, self.cfg.route_segments, self.cfg.segment_length)
 

@@ -64,7 +64,9 @@ def path_segments(
 
 END_RADIUS_M = 0.5
 """A straight route ends only once the robot has passed its goal within this distance of it: the
-simulator's success radius (``SimCfg.success_radius``), so the route ends only where stopping counts."""
+simulator's default success radius (``SimCfg.success_radius``), so the route ends only where
+stopping counts. A constant, not the env's radius, so that the runtime (which knows no success
+radius) ends it at the same place."""
 
 
 def passed_end(pose: Any, start: Any, goal: Any) -> Any:

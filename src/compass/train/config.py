@@ -110,6 +110,10 @@ class ResidualPPOCfg:
     ``--set 'reward_weights={progress: 10, goal_reached: 200, collision: -100, fall: -100, proximity: -1}'``."""
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        if self.depth_actor_pool < 0:
+            raise ValueError(f"depth_actor_pool must be >= 0 (0: off), got {self.depth_actor_pool}")
+
     def sim_cfg(self, camera: CameraCfg) -> SimCfg:
         """The simulator config of this run."""
         cfg = SimCfg(

@@ -110,6 +110,7 @@ def train_distill(
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, cfg.steps // 4), gamma=0.5)
     g = torch.Generator().manual_seed(cfg.seed)
+    noise_g = torch.Generator().manual_seed(cfg.seed + 1)  # batches do not depend on the noise
     bar = progress_bar(
         range(cfg.steps),
         show=show_progress,
@@ -119,7 +120,7 @@ def train_distill(
         idx = torch.randint(len(p_hat), (cfg.batch_size,), generator=g)
         e = emb[idx]
         if cfg.embedding_noise > 0.0:
-            e = e + cfg.embedding_noise * torch.randn(e.shape, generator=g)
+            e = e + cfg.embedding_noise * torch.randn(e.shape, generator=noise_g)
         mu_s, sigma_s = model(p_hat[idx], e)
         if cfg.loss == "kl":
             loss = gaussian_kl(mean_t[idx], std_t[idx], mu_s, sigma_s).mean()
