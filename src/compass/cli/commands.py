@@ -267,6 +267,7 @@ def cmd_distill(args: argparse.Namespace) -> int:
         steps=args.steps,
         exclude=args.exclude,
         embedding_noise=args.embedding_noise,
+        seed=args.seed,
     )
     run = train_distill(args.data, args.out, cfg)
     print(f"trained generalist in {run}")

@@ -336,6 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="std of noise on each physical-embedding feature in training, in [0, 1] (default 0: none)",
     )
+    dis.add_argument(
+        "--seed", type=_count(0), default=0, help="seed of the batches, noise and initial weights"
+    )
     dis.set_defaults(handler=handlers.cmd_distill)
 
     ev = commands.add_parser("eval", help="closed-loop SR / WTT of a policy")
