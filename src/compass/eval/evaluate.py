@@ -46,9 +46,6 @@ class PolicyView(Mapping[str, torch.Tensor]):
     """
 
     def __init__(self, obs: Mapping[str, torch.Tensor], sensors: Sequence[str] = ()):
-        unknown = set(sensors) - set(SENSOR_KEYS)
-        if unknown:
-            raise KeyError(f"{sorted(unknown)}: not sensors a robot can have (those are {SENSOR_KEYS})")
         self._obs = obs
         self._keys = (*POLICY_KEYS, *sensors)
 
@@ -65,8 +62,15 @@ class PolicyView(Mapping[str, torch.Tensor]):
 
 
 def sensors_of(policy: object) -> tuple[str, ...]:
-    """The sensor keys beyond ``POLICY_KEYS`` that ``policy`` reads (its ``sensors``, default none)."""
-    return tuple(getattr(policy, "sensors", ()))
+    """The sensor keys beyond ``POLICY_KEYS`` that ``policy`` reads (its ``sensors``, default none).
+
+    Checked once per policy here, not on every step's ``PolicyView``.
+    """
+    sensors = tuple(getattr(policy, "sensors", ()))
+    unknown = set(sensors) - set(SENSOR_KEYS)
+    if unknown:
+        raise KeyError(f"{sorted(unknown)}: not sensors a robot can have (those are {SENSOR_KEYS})")
+    return sensors
 
 
 @dataclass

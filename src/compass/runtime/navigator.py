@@ -287,7 +287,7 @@ class Navigator:
             if self.line_start is None:
                 self.line_start = pose[:2].copy()
             self.line_ended = self.line_ended or bool(passed_end(pose, self.line_start, self.goal))
-            return straight_route(pose, self.goal, segments, length, np.bool_(self.line_ended))
+            return straight_route(pose, self.goal, segments, length, self.line_ended)
         self.progress = advance(self.path, self.progress, pose)
         return path_segments(self.path, self.progress, pose, segments, length)
 

@@ -84,14 +84,14 @@ class NavVecEnv:
         self.route_blocked = torch.zeros(n, dtype=torch.bool)
         """Whether each episode's straight start->goal line is blocked (the goal needs a detour)."""
         self.map_blocked = torch.zeros(n, dtype=torch.bool)
+        """With ``route="planned"``: whether the episode's first route, planned on the building's
+        map, runs into something the map misses (the camera must find the way round)."""
         self.line_start = torch.zeros(n, 2)
         """With the straight route: where each env's line to its goal started (its pose when the goal came)."""
         self.line_goal = torch.full((n, 2), math.nan)
         """The goal each ``line_start`` belongs to (NaN: not yet observed)."""
         self.line_ended = torch.zeros(n, dtype=torch.bool)
         """Whether each env's straight route has ended (``passed_end``, latched until the goal changes)."""
-        """With ``route="planned"``: whether the episode's first route, planned on the building's
-        map, runs into something the map misses (the camera must find the way round)."""
         self.planner: RoutePlanner | None = None
         """The A* route planner when ``cfg.route`` is ``planned`` or ``oracle``."""
         self._preplanned = torch.zeros(n, dtype=torch.bool)
@@ -204,7 +204,6 @@ class NavVecEnv:
         self._reset_envs(ids)
         self._preplanned[ids] = False  # the placed task is planned when observed
         self.map_blocked[ids] = False
-        self.line_goal[ids] = math.nan
         if instance is not None:
             self.instance[ids] = instance
         self.pose[ids] = torch.as_tensor(pose, dtype=torch.float32).reshape(-1, 3)
