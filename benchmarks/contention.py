@@ -29,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from compass import SPIN_COUNT  # sets compass's OpenMP spin count, which the workers inherit
+
 UNITS = {"demos": "episodes/s", "il": "steps/s", "eval": "env-steps/s"}
 
 
@@ -59,6 +61,7 @@ def _il(scale: float) -> float:
 def _eval(scale: float) -> float:
     import torch
 
+    from compass import threads
     from compass.models.config import WorldModelCfg
     from compass.models.world_model import BaseNavigator
     from compass.policies.closed_loop import BasePolicy
@@ -77,6 +80,7 @@ def _eval(scale: float) -> float:
     for i in range(steps + 5):
         if i == 5:
             t0 = time.perf_counter()
+        threads.adapt()  # as compass.eval.evaluate's loop does each step
         action = policy.step(obs).action
         obs, _, term, trunc, _ = env.step(action)
         policy.reset(term | trunc)
@@ -139,18 +143,21 @@ def main() -> None:
     parser.add_argument("--scale", type=float, default=1.0, help="work per measurement (1.0: 10-40 s alone)")
     parser.add_argument(
         "--omp-wait-policy",
-        default="PASSIVE",
-        help="OMP_WAIT_POLICY of the workers ('' = OpenMP's own default, how compass ran before)",
+        default=None,
+        help="OMP_WAIT_POLICY of the workers, PASSIVE or ACTIVE (PASSIVE: how compass ran before; "
+        "default: unset, so compass's spin count applies)",
     )
     parser.add_argument(
         "--spin-count",
         default=None,
         help="GOMP_SPINCOUNT of the workers: how long an OpenMP thread spins before it sleeps "
-        "(with OMP_WAIT_POLICY unset; default: compass's own setting)",
+        f"(default: compass's own, {SPIN_COUNT}; libgomp's own default is 300000)",
     )
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    os.environ["OMP_WAIT_POLICY"] = args.omp_wait_policy  # inherited by every worker
+    if args.omp_wait_policy is not None:  # inherited by every worker
+        os.environ["OMP_WAIT_POLICY"] = args.omp_wait_policy
+        os.environ.pop("GOMP_SPINCOUNT", None)  # the policy's own spin count, not compass's
     if args.spin_count is not None:
         os.environ["GOMP_SPINCOUNT"] = args.spin_count
     if args.worker:
@@ -183,7 +190,7 @@ def main() -> None:
                             "ratio": round(measured / predicted, 2), "goal_ratio": 1.3})  # fmt: skip
     for row in summary:
         print(json.dumps(row), flush=True)
-    print(json.dumps({"cpus": cpus, "omp_wait_policy": args.omp_wait_policy,
+    print(json.dumps({"cpus": cpus, "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
                       "gomp_spincount": os.environ.get("GOMP_SPINCOUNT")}), flush=True)  # fmt: skip
 
 

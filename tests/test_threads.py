@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+import compass
 from compass import threads
 from compass.sim.raycast import build_world, make_ray_engine
 from compass.sim.scenes import make_scene
@@ -34,9 +35,27 @@ def test_configure_sizes_every_pool_and_restores(monkeypatch):
         threads._configured = None
 
 
-def test_the_cpus_are_the_affinity_mask_and_waiting_threads_sleep():
+def test_the_cpus_are_the_affinity_mask():
     assert threads.available_cpus() == len(os.sched_getaffinity(0))
-    assert os.environ["OMP_WAIT_POLICY"]  # set when compass was imported (PASSIVE unless the user chose)
+
+
+@pytest.mark.parametrize(
+    ("user", "spin_count"),
+    [
+        ({}, compass.SPIN_COUNT),  # compass's bounded spin
+        ({"OMP_WAIT_POLICY": "PASSIVE"}, None),  # the user's policy wins, with its own spin count
+        ({"GOMP_SPINCOUNT": "5"}, "5"),  # the user's spin count wins
+    ],
+)
+def test_waiting_threads_spin_a_bounded_time_unless_the_user_chose(user, spin_count):
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+    code = "import os, compass; print(os.environ.get('GOMP_SPINCOUNT'))"
+    out = subprocess.run([sys.executable, "-c", code], env={**env, **user}, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str(spin_count)
 
 
 def test_adapt_gives_torch_threads_up_to_other_running_work_unless_the_count_is_fixed(monkeypatch):
@@ -53,6 +72,7 @@ def test_adapt_gives_torch_threads_up_to_other_running_work_unless_the_count_is_
         assert threads.adapt() == 3  # looked less than ADAPT_EVERY_S ago: unchanged
         threads._checked_at = -float("inf")
         assert threads.adapt() == 1 and torch.get_num_threads() == 1  # never below one
+        assert numba.get_num_threads() == 1  # numba's pool follows
         busy["others"] = 0
         threads._checked_at = -float("inf")
         assert threads.adapt() == 4 and torch.get_num_threads() == 4  # the machine is free again
@@ -62,6 +82,7 @@ def test_adapt_gives_torch_threads_up_to_other_running_work_unless_the_count_is_
         assert threads.adapt() == 4 and torch.get_num_threads() == 4
     finally:
         torch.set_num_threads(before)
+        numba.set_num_threads(int(numba.config.NUMBA_NUM_THREADS))
         threads._configured = None
         threads._fixed = False
 

@@ -2,11 +2,19 @@
 
 import os as _os
 
-# Thread pools that wait must sleep, not spin: a spinning OpenMP pool (PyTorch's, numba's)
-# takes the cores another process needs, which made two ``compass`` runs on 2 cores about
-# 10x slower each instead of 2x. OpenMP reads these when it loads (with torch), so they are
-# set here, before anything imports torch; a value the user set wins. See compass.threads.
-_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# Waiting OpenMP threads (PyTorch's pool, numba's) spin for a bounded time, then sleep.
+# OpenMP's default wait took the cores another process needed: two ``compass`` runs on 2
+# cores ran about 10x slower each instead of 2x. Sleeping at once (OMP_WAIT_POLICY=PASSIVE,
+# the rule before) made every barrier a futex wake-up: IL training on two threads ran at
+# 2.4 steps/s, slower than one thread on one CPU (2.6), against 3.7-4.2 with this spin count
+# (benchmarks/contention.py). A busy machine is handled by compass.threads.adapt, which gives
+# up threads another process needs. OpenMP reads these when it loads (with torch), so they are
+# set here, before anything imports torch; a wait policy or spin count the user set wins.
+# (GOMP_SPINCOUNT is GNU libgomp's, which PyTorch's wheels use; KMP_BLOCKTIME=0 makes Intel's
+# OpenMP, where a build uses it, sleep at once as before: not measured.)
+SPIN_COUNT = "100000"
+if "OMP_WAIT_POLICY" not in _os.environ:
+    _os.environ.setdefault("GOMP_SPINCOUNT", SPIN_COUNT)
 _os.environ.setdefault("KMP_BLOCKTIME", "0")
 
 

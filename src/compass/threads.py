@@ -111,10 +111,13 @@ def busy_elsewhere() -> float | None:
 
 
 def adapt() -> int:
-    """Resize PyTorch's pool to the CPUs other running work leaves free; returns its size.
+    """Resize PyTorch's and numba's pools to the CPUs other running work leaves free; returns the size.
 
-    Long torch loops (IL training, PPO) call this each step; it looks at most every
-    ``ADAPT_EVERY_S``. An OpenMP team of two on a machine where another process holds one
+    Every long loop (IL training, PPO, distillation, demonstrations, recording, evaluation)
+    calls this each step; it looks at most every ``ADAPT_EVERY_S``. Waiting threads spin a
+    while before they sleep (``compass.SPIN_COUNT``), so two processes whose pools each
+    claim both cores of two ran 7x slower each (closed-loop evaluation beside a twin of
+    itself, ``benchmarks/contention.py``) until they gave threads up here. An OpenMP team of two on a machine where another process holds one
     of the two cores waits at every barrier for its descheduled half (IL ran 1.5-1.7x slower
     beside one busy process where a fair share predicts 1.1-1.3x); one thread does not wait.
     A count the user fixed (``--threads``, ``COMPASS_THREADS``) is kept, so runs with a fixed
@@ -136,5 +139,8 @@ def adapt() -> int:
             return torch.get_num_threads()
         want = max(1, min(full, available_cpus() - int(others + 0.5)))
         if want != torch.get_num_threads():
+            import numba
+
             torch.set_num_threads(want)
+            numba.set_num_threads(min(want, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     return torch.get_num_threads()

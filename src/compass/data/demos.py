@@ -42,6 +42,7 @@ import h5py
 import numpy as np
 import torch
 
+from compass import threads
 from compass.data.config import RecordCfg
 from compass.data.episodes import DatasetError, EpisodeBuffers, EpisodeWriter, read_validated, stack_episode
 from compass.sim.env import NavVecEnv
@@ -138,6 +139,7 @@ def _run(
     planned = rng.random(n) < cfg.planned_route_prob
     noise = torch.zeros(n, 3)
     while writer.episodes < cfg.episodes:
+        threads.adapt()
         clean = teacher.act()
         path = teacher.path_ahead()
         route, mask = obs["route"], obs["route_mask"]

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from compass import threads
 from compass.config import ConfigError
 from compass.data.config import SpecialistRecordCfg
 from compass.data.episodes import EpisodeBuffers, EpisodeWriter, Fields, read_validated, stack_episode
@@ -89,6 +90,7 @@ def record_specialist(
             obs, _ = env.reset()
             policy.reset(torch.ones(env.num_envs, dtype=torch.bool))
             while writer.episodes < cfg.episodes:
+                threads.adapt()
                 action, p_hat, std = policy.act_recorded(obs)
                 step = {"p_hat": p_hat.numpy(), "action": action.numpy(), "action_std": std.numpy()}
                 obs, _, term, trunc, info = env.step(action)

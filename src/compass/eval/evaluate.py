@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from compass import threads
 from compass.files import atomic_output
 from compass.policies.closed_loop import Policy
 from compass.progress import progress_bar
@@ -163,6 +164,7 @@ def evaluate_scene(
     policy.reset(torch.ones(n, dtype=torch.bool))
     bar = progress_bar(show=show_progress, total=trials, desc=cell_label(embodiment, scene), leave=False)
     while counting.any():
+        threads.adapt()
         view = PolicyView(obs, sensors)
         with torch.no_grad():
             if takes_ids and not counting.all():

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from compass import threads
 from compass.config import ConfigError, save_yaml, to_dict
 from compass.data.specialists import load_specialist_data
 from compass.models.config import GeneralistCfg
@@ -117,6 +118,7 @@ def train_distill(
         desc=f"distill {cfg.embedding}/{cfg.loss}/{cfg.data}",
     )
     for _ in bar:
+        threads.adapt()
         idx = torch.randint(len(p_hat), (cfg.batch_size,), generator=g)
         e = emb[idx]
         if cfg.embedding_noise > 0.0:
