@@ -34,10 +34,16 @@ class ZeroShotCfg:
     """Trials per family in each left-out robot's evaluation."""
     scenes: tuple[str, ...] | None = None
     """Families of that evaluation (None: ``EvalCfg.scenes``, the four main ones)."""
+    seeds: tuple[int, ...] = (0, 1, 2)
+    """Distillation seeds of each left-out generalist on the largest body count, whose mean SR
+    the goals are judged on (one seed's verdict moved by up to 39 points on Carter); the other
+    counts, the curve's, use the first."""
 
     def __post_init__(self) -> None:
         if not self.bodies or min(self.bodies) < 0:
             raise ConfigError(f"zero_shot.bodies: need counts >= 0, got {list(self.bodies)}")
+        if not self.seeds or min(self.seeds) < 0 or len(set(self.seeds)) != len(self.seeds):
+            raise ConfigError(f"zero_shot.seeds: need distinct seeds >= 0, got {list(self.seeds)}")
         if self.iterations is not None and self.iterations < 1:
             raise ConfigError(f"zero_shot.iterations: need >= 1, got {self.iterations}")
         if self.trials < 1:
@@ -107,7 +113,7 @@ PRESETS: dict[str, PipelineCfg] = {
         record_specialists=SpecialistRecordCfg(episodes=4, num_envs=4, pool_size=2),
         distill=DistillCfg(steps=50, batch_size=64),
         distill_ablations=("mse",),  # its 40-step base never reaches a goal: no data for "good"
-        zero_shot_cfg=ZeroShotCfg(bodies=(0, 1), iterations=1, trials=2, scenes=("office",)),
+        zero_shot_cfg=ZeroShotCfg(bodies=(0, 1), iterations=1, trials=2, scenes=("office",), seeds=(0, 1)),
     ),
     "standard": PipelineCfg(
         name="standard",

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from compass.eval.zero_shot import ZeroShotRow, mean_sr_se, write_zero_shot_report
+from compass.eval.zero_shot import ZeroShotRow, mean_sr_se, seed_mean, write_zero_shot_report
 
 SCENES = ["a", "b"]
 
@@ -65,3 +65,33 @@ def test_the_report_checks_each_goal_and_draws_the_curve(tmp_path):
     records = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
     assert {"robot": "bad", "model": "generalist-physical", "bodies": 4}.items() <= records[-2].items()
     assert (tmp_path / "out" / "curve.png").stat().st_size > 1000
+
+
+def test_the_goals_are_judged_on_the_mean_over_distillation_seeds(tmp_path):
+    r = lambda name, a: _result(tmp_path / f"{name}.json", [a, a])  # noqa: E731
+    seeds = [r("p_s0", 0.3), r("p_s1", 0.7), r("p_s2", 0.8)]  # seed 0 alone is 30 points below its base
+    v = seed_mean(seeds, lambda p: mean_sr_se(p, SCENES))
+    assert v is not None and v.sr == pytest.approx(0.6)
+    assert v.se == pytest.approx(math.sqrt((0.09 + 0.01 + 0.04) / 2) / math.sqrt(3))  # sd / sqrt(k)
+    assert seed_mean([seeds[0], tmp_path / "missing.json"], lambda p: mean_sr_se(p, SCENES)) is None
+    onehot = [r("o_s0", 0.5), r("o_s1", 0.5), r("o_s2", 0.5)]
+    row = ZeroShotRow(
+        "robot",
+        base=r("base", 0.6),
+        specialist=r("spec", 0.8),
+        generalists={("physical", 4): seeds[0], ("onehot", 4): onehot[0]},
+        seeds={"physical": seeds, "onehot": onehot},
+    )
+    table = write_zero_shot_report(tmp_path / "out", SCENES, 100, [4], [row]).read_text()
+    assert (
+        "| robot | 60.0 ± 3.5 | 80.0 ± 2.8 | 30.0 ± 3.2 | 50.0 ± 3.5 |" in table
+    )  # the curve's columns: seed 0
+    assert (
+        "| robot | 60.0 ± 3.5 | 80.0 ± 2.8 | 60.0 ± 15.3 | 30.0 / 70.0 / 80.0 | 50.0 ± 0.0 | 50.0 / 50.0 / 50.0 |"
+        in table
+    )
+    assert "| robot | +0.0 | missed | 0.75 | missed | no |" in table  # on the mean, not seed 0's -30
+    assert "mean over 3 distillation seeds and 1 robots: +10.0 points (goal ≥ +5: met)" in table
+    records = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
+    mean = next(x for x in records if x["model"] == "generalist-physical-seed-mean")
+    assert mean["seeds"] == pytest.approx([0.3, 0.7, 0.8]) and mean["mean_sr"] == pytest.approx(0.6)

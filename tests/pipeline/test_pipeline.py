@@ -334,9 +334,16 @@ def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_cop
         assert trained[f"digit_n{n}_{kind}"] == ["h1", *body_paths]
         assert trained[f"digit_n0_{kind}"] == ["h1"]
         assert f"h1_n0_{kind}" not in trained  # without h1 nothing is left to distil
+        for seed in zs.seeds[1:]:  # the largest count once per distillation seed, the same data
+            assert trained[f"h1_n{n}_{kind}_s{seed}"] == body_paths
+            meta = read_meta(latest_checkpoint(z / "gen" / f"h1_n{n}_{kind}_s{seed}"))
+            assert meta["config"]["seed"] == seed
+            assert f"digit_n0_{kind}_s{seed}" not in trained  # smaller counts: the first seed only
+    assert len(zs.seeds) > 1 and "distillation seeds" in (z / "table.md").read_text()
     for name in trained:
-        robot, count, kind = name.split("_")
-        report = json.loads((z / "results" / f"{kind}-{count}_{robot}.json").read_text())
+        robot, count, kind, *seed = name.split("_")
+        model = "-".join([kind, count, *seed])
+        report = json.loads((z / "results" / f"{model}_{robot}.json").read_text())
         assert report["embodiment"] == robot and [r["scene"] for r in report["results"]] == list(zs.scenes)
         assert all(r["trials"] == zs.trials for r in report["results"])
     table = (z / "table.md").read_text()

@@ -1,9 +1,10 @@
 """The zero-shot report: left-out generalists beside each robot's base and own specialist.
 
 ``write_zero_shot_report`` reads result files (``compass.eval.cells``) and writes
-``table.md`` (mean SR ± standard error per robot and body count, and the goals of the
-largest count), ``results.json`` (the same numbers) and ``curve.png`` (zero-shot SR against
-the number of random training bodies, physical vs one-hot embedding).
+``table.md`` (mean SR ± standard error per robot and body count, the largest count's mean
+over distillation seeds, and the goals judged on that mean), ``results.json`` (the same
+numbers) and ``curve.png`` (zero-shot SR against the number of random training bodies,
+physical vs one-hot embedding; one seed).
 """
 
 from __future__ import annotations
@@ -35,7 +36,9 @@ class ZeroShotRow:
     specialist: Path | None
     """None for a robot no specialist is trained for (digit)."""
     generalists: dict[tuple[str, int], Path] = field(default_factory=dict)
-    """(embedding, body count) -> result file."""
+    """(embedding, body count) -> result file (the first distillation seed)."""
+    seeds: dict[str, list[Path]] = field(default_factory=dict)
+    """embedding -> result files of the largest count's generalists, one per distillation seed."""
 
 
 @dataclass(frozen=True)
@@ -65,22 +68,80 @@ Stat = Callable[[Path | None], MeanSR | None]
 """A result file's ``mean_sr_se`` over the report's families."""
 
 
+def seed_mean(paths: list[Path], stat: Stat) -> MeanSR | None:
+    """Mean SR over distillation seeds, SE sd/sqrt(k) of their SRs (one seed: its own; None if any is missing).
+
+    The seeds' spread holds the trials' noise and the distillation's, so this SE covers both.
+    """
+    vals = [stat(p) for p in paths]
+    if not vals or any(v is None for v in vals):
+        return None
+    if len(vals) == 1:
+        return vals[0]
+    srs = [v.sr for v in vals if v is not None]
+    mean = sum(srs) / len(srs)
+    sd = math.sqrt(sum((x - mean) ** 2 for x in srs) / (len(srs) - 1))
+    return MeanSR(mean, sd / math.sqrt(len(srs)))
+
+
+def _top(row: ZeroShotRow, kind: str, top: int, stat: Stat) -> MeanSR | None:
+    """The largest count's generalist of ``kind``: its mean over seeds where there are several."""
+    paths = row.seeds.get(kind, [])
+    return seed_mean(paths, stat) if len(paths) > 1 else stat(row.generalists.get((kind, top)))
+
+
 def _cell(v: MeanSR | None) -> str:
     return "–" if v is None else str(v)
 
 
-def _goal_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
-    """Each robot's physical-e generalist on ``top`` bodies against the issue's goals."""
+def _seed_count(rows: list[ZeroShotRow]) -> int:
+    return max((len(p) for row in rows for p in row.seeds.values()), default=1)
+
+
+def _seed_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
+    """The largest count's generalists over their distillation seeds: mean ± SE and each seed."""
+    k = _seed_count(rows)
+    if k <= 1:
+        return []
+    head = " | ".join(f"{KIND_LABELS[kind]}: mean ± SE | each seed" for kind in KIND_LABELS)
     lines = [
         "",
-        f"Goals, physical e on {top} bodies (difference SE: both SEs combined as if independent; the "
+        f"On {top} bodies over {k} distillation seeds (SE: the seeds' spread, sd/√{k}, which holds "
+        "the trials' noise too):",
+        "",
+        f"| robot | base | own specialist | {head} |",
+        "|---|---|---|" + "---|---|" * len(KIND_LABELS),
+    ]
+    for row in rows:
+        cells = []
+        for kind in KIND_LABELS:
+            each = [stat(p) for p in row.seeds.get(kind, [])]
+            cells += [
+                _cell(seed_mean(row.seeds.get(kind, []), stat)),
+                " / ".join("–" if v is None else f"{100 * v.sr:.1f}" for v in each) or "–",
+            ]
+        lines.append(
+            f"| {row.robot} | {_cell(stat(row.base))} | {_cell(stat(row.specialist))} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    return lines
+
+
+def _goal_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
+    """Each robot's physical-e generalist on ``top`` bodies (mean over seeds) against the issue's goals."""
+    k = _seed_count(rows)
+    over = f", mean over {k} distillation seeds" if k > 1 else ""
+    lines = [
+        "",
+        f"Goals, physical e on {top} bodies{over} (difference SE: both SEs combined as if independent; the "
         "two share seeded tasks, so this SE is, if anything, too large):",
         "",
         "| robot | zero-shot − base | ≥ base + 10 | zero-shot / specialist | ≥ 90 % | below base by > 1 SE |",
         "|---|---|---|---|---|---|",
     ]
     for row in rows:
-        gen = stat(row.generalists.get(("physical", top)))
+        gen = _top(row, "physical", top, stat)
         base = stat(row.base)
         spec = stat(row.specialist)
         if gen is None or base is None:
@@ -96,15 +157,16 @@ def _goal_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
     both = [
         (p, o)
         for row in rows
-        if (p := stat(row.generalists.get(("physical", top)))) is not None
-        and (o := stat(row.generalists.get(("onehot", top)))) is not None
+        if (p := _top(row, "physical", top, stat)) is not None
+        and (o := _top(row, "onehot", top, stat)) is not None
     ]
     if both:
         gap = sum(p.sr - o.sr for p, o in both) / len(both)
+        seeds = f"{k} distillation seeds and " if k > 1 else ""
         ok = "met" if gap >= 0.05 else "missed"
         lines += [
             "",
-            f"Physical − one-hot e on {top} bodies, mean over {len(both)} robots: {100 * gap:+.1f} points (goal ≥ +5: {ok}).",
+            f"Physical − one-hot e on {top} bodies, mean over {seeds}{len(both)} robots: {100 * gap:+.1f} points (goal ≥ +5: {ok}).",
         ]
     return lines
 
@@ -139,6 +201,14 @@ def write_zero_shot_report(
         ]:
             if v is not None:
                 records.append({"robot": row.robot, "model": model, "bodies": n, "mean_sr": v.sr, "se": v.se})
+        for kind, paths in row.seeds.items():
+            if len(paths) > 1 and (v := seed_mean(paths, stat)) is not None:
+                each = [s.sr for p in paths if (s := stat(p)) is not None]
+                records.append(
+                    {"robot": row.robot, "model": f"generalist-{kind}-seed-mean", "bodies": max(counts),
+                     "mean_sr": v.sr, "se": v.se, "seeds": each}
+                )  # fmt: skip
+    lines += _seed_lines(rows, stat, max(counts))
     lines += _goal_lines(rows, stat, max(counts))
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(

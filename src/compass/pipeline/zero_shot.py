@@ -5,10 +5,11 @@ robot) each get a residual specialist on the frozen base and a recorded dataset.
 each robot of ``PipelineCfg.rl_embodiments`` and for digit, and for each body count ``n`` of
 ``ZeroShotCfg.bodies``, a generalist of each embedding is distilled from the shipped
 specialists' datasets without that robot's plus the first ``n`` bodies' datasets, and
-evaluated on the robot it never saw. ``zero_shot/table.md`` sets each beside the robot's
+evaluated on the robot it never saw; on the largest count, once per distillation seed of
+``ZeroShotCfg.seeds``. ``zero_shot/table.md`` sets each beside the robot's
 base and own specialist (the main stages' result files); ``zero_shot/curve.png`` plots
 zero-shot SR against ``n``. Outputs under ``<root>/zero_shot``: ``bodies/*.yaml``,
-``rl/<body>``, ``data/<body>.h5``, ``gen/<robot>_n<n>_<embedding>``, ``results/``.
+``rl/<body>``, ``data/<body>.h5``, ``gen/<robot>_n<n>_<embedding>[_s<seed>]``, ``results/``.
 """
 
 from __future__ import annotations
@@ -76,25 +77,37 @@ class LeftOut:
     robot: str
     n: int
     kind: str
+    seed: int = 0
+    """Its distillation seed (``DistillCfg.seed``); names carry it unless it is 0."""
+
+    def _suffix(self) -> str:
+        return f"_s{self.seed}" if self.seed else ""
 
     def folder(self, root: Path) -> Path:
         """Its run folder."""
-        return _dir(root) / "gen" / f"{self.robot}_n{self.n}_{self.kind}"
+        return _dir(root) / "gen" / f"{self.robot}_n{self.n}_{self.kind}{self._suffix()}"
 
     def result(self, root: Path) -> Path:
         """Its result file (on ``robot``)."""
-        return result_file(_dir(root) / "results", f"{self.kind}-n{self.n}", self.robot)
+        model = f"{self.kind}-n{self.n}{self._suffix().replace('_', '-')}"
+        return result_file(_dir(root) / "results", model, self.robot)
 
 
 def generalists(cfg: PipelineCfg) -> list[LeftOut]:
-    """Every left-out generalist the stage trains: those whose robot's exclusion leaves data."""
-    robots = cfg.rl_embodiments
+    """Every left-out generalist the stage trains: those whose robot's exclusion leaves data.
+
+    Each count's generalists get the first seed of ``ZeroShotCfg.seeds``; the largest
+    count's, every seed.
+    """
+    robots, zs = cfg.rl_embodiments, cfg.zero_shot_cfg
+    top = max(zs.bodies)
     return [
-        LeftOut(robot, n, kind)
+        LeftOut(robot, n, kind, seed)
         for robot in left_out_robots(cfg)
-        for n in cfg.zero_shot_cfg.bodies
+        for n in zs.bodies
         if n > 0 or any(e != robot for e in robots)
         for kind in EMBEDDINGS
+        for seed in (zs.seeds if n == top else zs.seeds[:1])
     ]
 
 
@@ -160,6 +173,7 @@ def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
                 replace(
                     cfg.distill,
                     embedding=g.kind,
+                    seed=g.seed,
                     exclude=(g.robot,) if g.robot in cfg.rl_embodiments else (),
                 ),
             ),
@@ -178,13 +192,18 @@ def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
 
 
 def _write_report(cfg: PipelineCfg, root: Path) -> Path:
-    todo = generalists(cfg)
+    todo, first = generalists(cfg), cfg.zero_shot_cfg.seeds[0]
+    top = max(cfg.zero_shot_cfg.bodies)
     rows = [
         ZeroShotRow(
             robot,
             base=eval_path(root, "base", robot),
             specialist=eval_path(root, "specialist", robot) if robot in cfg.rl_embodiments else None,
-            generalists={(g.kind, g.n): g.result(root) for g in todo if g.robot == robot},
+            generalists={(g.kind, g.n): g.result(root) for g in todo if g.robot == robot and g.seed == first},
+            seeds={
+                kind: [g.result(root) for g in todo if g.robot == robot and g.n == top and g.kind == kind]
+                for kind in EMBEDDINGS
+            },
         )
         for robot in left_out_robots(cfg)
     ]
