@@ -59,7 +59,7 @@ def test_waiting_threads_spin_a_bounded_time_unless_the_user_chose(user, spin_co
 
 
 def test_adapt_gives_torch_threads_up_to_other_running_work_unless_the_count_is_fixed(monkeypatch):
-    before = torch.get_num_threads()
+    before, numba_before = torch.get_num_threads(), numba.get_num_threads()
     try:
         monkeypatch.delenv(threads.ENV_VAR, raising=False)
         monkeypatch.setattr(threads, "available_cpus", lambda: 4)
@@ -82,7 +82,7 @@ def test_adapt_gives_torch_threads_up_to_other_running_work_unless_the_count_is_
         assert threads.adapt() == 4 and torch.get_num_threads() == 4
     finally:
         torch.set_num_threads(before)
-        numba.set_num_threads(int(numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(numba_before)
         threads._configured = None
         threads._fixed = False
 

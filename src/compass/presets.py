@@ -37,7 +37,8 @@ class ZeroShotCfg:
     seeds: tuple[int, ...] = (0, 1, 2)
     """Distillation seeds of each left-out generalist on the largest body count, whose mean SR
     the goals are judged on (one seed's verdict moved by up to 39 points on Carter); the other
-    counts, the curve's, use the first."""
+    counts, the curve's, use the first. The stage's generalists take these, not
+    ``DistillCfg.seed``; a seed other than 0 names its folder and result (``_s<seed>``)."""
 
     def __post_init__(self) -> None:
         if not self.bodies or min(self.bodies) < 0:

@@ -2,9 +2,11 @@
 
 Each pool used to assume it owned every core. ``configure`` sizes them all from the CPUs
 this process may use (its affinity mask, so ``taskset`` and container CPU sets count), or
-from ``--threads N`` / ``COMPASS_THREADS``; waiting threads sleep instead of spinning (set in
-``compass/__init__.py``, before OpenMP loads). ONNX Runtime sessions (``Navigator``) take
-their own ``threads`` argument, 1 by default: one control step is small.
+from ``--threads N`` / ``COMPASS_THREADS``; waiting OpenMP threads spin a bounded time, then
+sleep (``compass.SPIN_COUNT``, set in ``compass/__init__.py`` before OpenMP loads), and
+``adapt`` gives PyTorch's and numba's pools up to other busy processes (the ray engine's is
+sized once). ONNX Runtime sessions (``Navigator``) take their own ``threads`` argument, 1 by
+default: one control step is small.
 """
 
 from __future__ import annotations
@@ -112,6 +114,8 @@ def busy_elsewhere() -> float | None:
 
 def adapt() -> int:
     """Resize PyTorch's and numba's pools to the CPUs other running work leaves free; returns the size.
+
+    Call it from the main thread: numba's count is per calling thread, PyTorch's per process.
 
     Every long loop (IL training, PPO, distillation, demonstrations, recording, evaluation)
     calls this each step; it looks at most every ``ADAPT_EVERY_S``. Waiting threads spin a

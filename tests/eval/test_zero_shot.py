@@ -72,7 +72,9 @@ def test_the_goals_are_judged_on_the_mean_over_distillation_seeds(tmp_path):
     seeds = [r("p_s0", 0.3), r("p_s1", 0.7), r("p_s2", 0.8)]  # seed 0 alone is 30 points below its base
     v = seed_mean(seeds, lambda p: mean_sr_se(p, SCENES))
     assert v is not None and v.sr == pytest.approx(0.6)
-    assert v.se == pytest.approx(math.sqrt((0.09 + 0.01 + 0.04) / 2) / math.sqrt(3))  # sd / sqrt(k)
+    se = [math.sqrt(2 * p * (1 - p) / 100) / 2 for p in (0.3, 0.7, 0.8)]  # each file's own
+    var_seeds = (0.09 + 0.01 + 0.04) / 2  # sd² over the seeds
+    assert v.se == pytest.approx(math.sqrt(var_seeds / 3 + sum(x * x for x in se) / 3))
     assert seed_mean([seeds[0], tmp_path / "missing.json"], lambda p: mean_sr_se(p, SCENES)) is None
     onehot = [r("o_s0", 0.5), r("o_s1", 0.5), r("o_s2", 0.5)]
     row = ZeroShotRow(
@@ -86,8 +88,8 @@ def test_the_goals_are_judged_on_the_mean_over_distillation_seeds(tmp_path):
     assert (
         "| robot | 60.0 ± 3.5 | 80.0 ± 2.8 | 30.0 ± 3.2 | 50.0 ± 3.5 |" in table
     )  # the curve's columns: seed 0
-    assert (
-        "| robot | 60.0 ± 3.5 | 80.0 ± 2.8 | 60.0 ± 15.3 | 30.0 / 70.0 / 80.0 | 50.0 ± 0.0 | 50.0 / 50.0 / 50.0 |"
+    assert (  # equal seeds still carry the tasks' SE: 50.0 ± 3.5, not ± 0.0
+        "| robot | 60.0 ± 3.5 | 80.0 ± 2.8 | 60.0 ± 15.6 | 30.0 / 70.0 / 80.0 | 50.0 ± 3.5 | 50.0 / 50.0 / 50.0 |"
         in table
     )
     assert "| robot | +0.0 | missed | 0.75 | missed | no |" in table  # on the mean, not seed 0's -30

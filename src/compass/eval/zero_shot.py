@@ -69,19 +69,23 @@ Stat = Callable[[Path | None], MeanSR | None]
 
 
 def seed_mean(paths: list[Path], stat: Stat) -> MeanSR | None:
-    """Mean SR over distillation seeds, SE sd/sqrt(k) of their SRs (one seed: its own; None if any is missing).
+    """Mean SR over distillation seeds and its SE (one seed: its own; None if any is missing).
 
-    The seeds' spread holds the trials' noise and the distillation's, so this SE covers both.
+    SE² = sd² / k + mean(SE_i²): the seeds' spread (sd of their SRs, over k seeds) for the
+    distillation's luck, plus the files' own binomial SEs for the tasks', which every seed
+    shares (all are evaluated on the same seeded tasks), so no number of seeds averages it out.
     """
     vals = [stat(p) for p in paths]
     if not vals or any(v is None for v in vals):
         return None
     if len(vals) == 1:
         return vals[0]
-    srs = [v.sr for v in vals if v is not None]
-    mean = sum(srs) / len(srs)
-    sd = math.sqrt(sum((x - mean) ** 2 for x in srs) / (len(srs) - 1))
-    return MeanSR(mean, sd / math.sqrt(len(srs)))
+    got = [v for v in vals if v is not None]
+    k = len(got)
+    mean = sum(v.sr for v in got) / k
+    var_seeds = sum((v.sr - mean) ** 2 for v in got) / (k - 1)
+    var_tasks = sum(v.se**2 for v in got) / k
+    return MeanSR(mean, math.sqrt(var_seeds / k + var_tasks))
 
 
 def _top(row: ZeroShotRow, kind: str, top: int, stat: Stat) -> MeanSR | None:
@@ -106,8 +110,8 @@ def _seed_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
     head = " | ".join(f"{KIND_LABELS[kind]}: mean ± SE | each seed" for kind in KIND_LABELS)
     lines = [
         "",
-        f"On {top} bodies over {k} distillation seeds (SE: the seeds' spread, sd/√{k}, which holds "
-        "the trials' noise too):",
+        f"On {top} bodies over {k} distillation seeds (SE² = sd²/{k} over the seeds + the mean of "
+        "their own SE², for the tasks all seeds share):",
         "",
         f"| robot | base | own specialist | {head} |",
         "|---|---|---|" + "---|---|" * len(KIND_LABELS),

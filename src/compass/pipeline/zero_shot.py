@@ -165,7 +165,7 @@ def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
             print(f"zero_shot: no generalist without {robot} on 0 bodies (no dataset would be left)")
     jobs = [
         Job(
-            f"distill {g.robot} n{g.n} {g.kind}",
+            f"distill {g.robot} n{g.n} {g.kind}" + (f" seed {g.seed}" if g.seed else ""),
             distill_job,
             (
                 shipped + [z / "data" / f"{b.stem}.h5" for b in bodies[: g.n]],
