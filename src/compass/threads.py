@@ -121,9 +121,10 @@ def adapt() -> int:
     calls this each step; it looks at most every ``ADAPT_EVERY_S``. Waiting threads spin a
     while before they sleep (``compass.SPIN_COUNT``), so two processes whose pools each
     claim both cores of two ran 7x slower each (closed-loop evaluation beside a twin of
-    itself, ``benchmarks/contention.py``) until they gave threads up here. An OpenMP team of two on a machine where another process holds one
-    of the two cores waits at every barrier for its descheduled half (IL ran 1.5-1.7x slower
-    beside one busy process where a fair share predicts 1.1-1.3x); one thread does not wait.
+    itself, ``benchmarks/contention.py``) until they gave threads up here. An OpenMP team of
+    two on a machine where another process holds one of the two cores waits at every barrier
+    for its descheduled half (IL ran 1.5-1.7x slower beside one busy process where a fair
+    share predicts 1.1-1.3x); one thread does not wait.
     A count the user fixed (``--threads``, ``COMPASS_THREADS``) is kept, so runs with a fixed
     count stay bit-for-bit reproducible whatever else the machine runs.
     """

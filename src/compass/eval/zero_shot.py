@@ -89,9 +89,9 @@ def seed_mean(paths: list[Path], stat: Stat) -> MeanSR | None:
 
 
 def _top(row: ZeroShotRow, kind: str, top: int, stat: Stat) -> MeanSR | None:
-    """The largest count's generalist of ``kind``: its mean over seeds where there are several."""
-    paths = row.seeds.get(kind, [])
-    return seed_mean(paths, stat) if len(paths) > 1 else stat(row.generalists.get((kind, top)))
+    """The largest count's generalist of ``kind``: its mean over seeds (a row without seeds: its one file)."""
+    paths = row.seeds.get(kind)
+    return seed_mean(paths, stat) if paths else stat(row.generalists.get((kind, top)))
 
 
 def _cell(v: MeanSR | None) -> str:
