@@ -121,13 +121,16 @@ PRESETS: dict[str, PipelineCfg] = {
         record=RecordCfg(episodes=1150, num_envs=32, pool_size=16, shards=2),
         il=ILCfg(steps=3600, batch_size=16, seq_len=8, eval_every=300, checkpoint_every=300),
         rl=ResidualPPOCfg(
-            num_envs=64, pool_size=16, steps_per_env=32, iterations=150, checkpoint_every=10, entropy_coef=0.0
+            num_envs=64, pool_size=64, steps_per_env=32, iterations=120, checkpoint_every=10, entropy_coef=0.0
         ),
         # entropy 0 (the authors use 0.01): at 0.01 Carter's specialist ended 4.7 points below its
-        # base, at 0 it ended 4.5 above (69.5 vs 78.7 % mean SR, one standard run each, README Stage 2)
+        # base, at 0 it ended 4.5 above (69.5 vs 78.7 % mean SR, one standard run each, README Stage 2).
+        # 64 scene instances, not 16: H1 67.2 -> 70.7, G1 70.3 -> 70.9 (one seed each, README);
+        # 120 iterations, not 150: training SR is flat after about 60, and the pipeline has to fit 60 min
         record_specialists=SpecialistRecordCfg(episodes=256, num_envs=32, pool_size=16),
         distill=DistillCfg(steps=4000),
-        eval=EvalCfg(trials=128, num_envs=32, held_out_trials=64, straight_trials=64),
+        eval=EvalCfg(trials=128, num_envs=32, held_out_trials=64, straight_trials=32),
+        # the straight-route comparison at 32 trials a cell: it was 26.5 % of the evaluation's time at 64
     ),
     "paper": PipelineCfg(
         name="paper",
