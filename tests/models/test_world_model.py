@@ -46,3 +46,23 @@ def test_balanced_kl_is_zero_for_equal_and_positive_otherwise():
     assert torch.allclose(balanced_kl(m, s, m, s), torch.zeros(2))
     # KL(N(1,1) || N(0,1)) = 0.5 per dim
     assert torch.allclose(balanced_kl(m + 1, s, m, s), torch.full((2,), 2.0))
+
+
+def test_a_sequence_encoded_in_one_batch_steps_as_frame_by_frame():
+    # IL encodes all (B, T) frames in one image-encoder call and hands each step its embedding
+    torch.manual_seed(0)
+    model = BaseNavigator(TINY).eval()
+    b, t = 3, 4
+    rgb = torch.randint(0, 256, (b, t, TINY.image_height, TINY.image_width, 3), dtype=torch.uint8)
+    embeds = model.image_encoder(rgb.flatten(0, 1)).unflatten(0, (b, t))
+    speed, prev = torch.randn(b, 3), torch.randn(b, 3)
+    route, mask = torch.randn(b, 6, 4), torch.ones(b, 6, dtype=torch.bool)
+    state = model.initial_state(b)
+    for k in range(t):
+        alone = model.step(state, rgb[:, k], speed, route, mask, prev)
+        given = model.step(state, rgb[:, k], speed, route, mask, prev, image_embed=embeds[:, k])
+        torch.testing.assert_close(given.action, alone.action, rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(given.post_mean, alone.post_mean, rtol=1e-5, atol=1e-5)
+        state = alone.state
+    other = model.step(state, rgb[:, 0], speed, route, mask, prev, image_embed=embeds[:, -1])
+    assert not torch.allclose(other.post_mean, model.step(state, rgb[:, 0], speed, route, mask, prev).post_mean)

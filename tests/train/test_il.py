@@ -63,3 +63,33 @@ def test_sequence_windows_stay_inside_episodes(tiny_demos):
     assert len(data.starts) > 0
     idx = data.starts[:, None] + torch.arange(5)
     assert bool((ep[idx] == ep[idx[:, :1]]).all())
+
+
+def test_batched_encoding_gives_the_frame_by_frame_losses():
+    # sequence_losses encodes every frame and decodes every decoded step in one call each;
+    # the reference below is the plain loop, one encoder and one decoder call per step
+    from compass.models.world_model import balanced_kl, semantic_loss
+    from compass.train.il import frame
+
+    torch.manual_seed(0)
+    model = BaseNavigator(TINY).eval()
+    cfg = ILCfg(model=TINY, seq_len=4, semantic_steps=2)
+    batch = tiny_batch()
+    got = sequence_losses(model, batch, cfg, sample=False)
+
+    b, t = batch["action"].shape[:2]
+    weights = torch.tensor(cfg.semantic_class_weights[: got["semantic_logits"].shape[1]])
+    state, act, kl, sem, logits = model.initial_state(b), 0.0, 0.0, 0.0, None
+    for k in range(t):
+        step = model.step_obs(state, frame(batch, k))
+        state = step.state
+        act += float((step.action - batch["action"][:, k]).abs().sum(-1).mean())
+        kl += float(balanced_kl(step.post_mean, step.post_std, step.prior_mean, step.prior_std, cfg.kl_alpha).mean())
+        if k in (t - 1, t - 1 - t // 2):
+            logits = model.decode_semantics(state)
+            sem += float(semantic_loss(logits, batch["semantics"][:, k], weights)) * t / 2
+    assert float(got["action"]) == pytest.approx(act / t, rel=1e-5)
+    assert float(got["kl"]) == pytest.approx(kl / t, rel=1e-5)
+    assert float(got["semantic"]) == pytest.approx(sem / t, rel=1e-5)
+    assert logits is not None
+    torch.testing.assert_close(got["semantic_logits"], logits, rtol=1e-4, atol=1e-5)

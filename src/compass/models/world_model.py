@@ -219,10 +219,17 @@ class BaseNavigator(nn.Module):
         route_mask: torch.Tensor,
         prev_action: torch.Tensor,
         sample: bool = False,
+        image_embed: torch.Tensor | None = None,
     ) -> StepOutput:
-        """One control step: observe, update the state, act. ``sample`` draws z (training)."""
+        """One control step: observe, update the state, act. ``sample`` draws z (training).
+
+        ``image_embed``: ``image_encoder(rgb)`` computed beforehand (IL encodes a whole
+        sequence's frames in one batch, since the encoder does not depend on the state).
+        """
         h, prior_mean, prior_std = self.transition(state, prev_action)
-        embed = torch.cat([self.image_encoder(rgb), self.speed_encoder(speed / self.cfg.speed_scale)], -1)
+        if image_embed is None:
+            image_embed = self.image_encoder(rgb)
+        embed = torch.cat([image_embed, self.speed_encoder(speed / self.cfg.speed_scale)], -1)
         post_in = torch.cat([h, embed, self.post_action(prev_action)], -1)
         post_mean, post_std = _split_std(self.post_head(post_in))
         z = post_mean + post_std * torch.randn_like(post_std) if sample else post_mean
@@ -234,7 +241,11 @@ class BaseNavigator(nn.Module):
         )
 
     def step_obs(
-        self, state: WorldState, obs: Mapping[str, torch.Tensor], sample: bool = False
+        self,
+        state: WorldState,
+        obs: Mapping[str, torch.Tensor],
+        sample: bool = False,
+        image_embed: torch.Tensor | None = None,
     ) -> StepOutput:
         """``step`` on an observation mapping with the simulator's policy keys."""
         return self.step(
@@ -245,6 +256,7 @@ class BaseNavigator(nn.Module):
             obs["route_mask"],
             obs["prev_action"],
             sample=sample,
+            image_embed=image_embed,
         )
 
     def decode_semantics(self, state: WorldState) -> torch.Tensor:

@@ -20,7 +20,7 @@ from torch.utils.tensorboard import SummaryWriter
 from compass import threads
 from compass.config import save_yaml, to_dict
 from compass.data.demos import load_demos
-from compass.models.world_model import BaseNavigator, balanced_kl, semantic_loss
+from compass.models.world_model import BaseNavigator, WorldState, balanced_kl, semantic_loss
 from compass.policies.loading import BaseSpec
 from compass.policies.runs import latest_checkpoint, load_checkpoint, save_checkpoint
 from compass.progress import progress_bar
@@ -77,21 +77,30 @@ def sequence_losses(
     zero = torch.zeros(())
     totals = {"action": zero, "path": zero, "kl": zero, "semantic": zero}
     out: dict[str, Any] = {}
-    logits_last = None
+    decoded: list[tuple[int, WorldState]] = []
     decode_at = {t - 1 - i * max(1, t // cfg.semantic_steps) for i in range(cfg.semantic_steps)}
+    # every frame's image in one encoder call: it does not depend on the recurrent state
+    embeds = model.image_encoder(batch["rgb"].flatten(0, 1)).unflatten(0, (b, t))
     for k in range(t):
-        step = model.step_obs(state, frame(batch, k), sample=sample)
+        step = model.step_obs(state, frame(batch, k), sample=sample, image_embed=embeds[:, k])
         state = step.state
         totals["action"] = totals["action"] + (step.action - batch["action"][:, k]).abs().sum(-1).mean()
         totals["path"] = totals["path"] + ((step.path - batch["path"][:, k]) ** 2).sum((-1, -2)).mean()
         kl = balanced_kl(step.post_mean, step.post_std, step.prior_mean, step.prior_std, cfg.kl_alpha)
         totals["kl"] = totals["kl"] + kl.mean()
         if k in decode_at:
-            logits_last = model.decode_semantics(state)
-            sem = semantic_loss(logits_last, batch["semantics"][:, k], weights)
-            totals["semantic"] = totals["semantic"] + sem * (t / len(decode_at))
+            decoded.append((k, state))
         if k == t - 1:
             out["action_pred"] = step.action.detach()
+    # the decoded steps' states in one decoder call too, each step's loss on its own slice
+    ks = [k for k, _ in decoded]
+    logits = model.decode_semantics(
+        WorldState(torch.cat([s.h for _, s in decoded]), torch.cat([s.z for _, s in decoded]))
+    ).split(b)
+    for k, lg in zip(ks, logits, strict=True):
+        sem = semantic_loss(lg, batch["semantics"][:, k], weights)
+        totals["semantic"] = totals["semantic"] + sem * (t / len(decode_at))
+    logits_last = logits[-1]
     losses = {k: v / t for k, v in totals.items()}
     losses["total"] = (
         cfg.action_weight * losses["action"]
@@ -99,7 +108,6 @@ def sequence_losses(
         + cfg.kl_weight * losses["kl"]
         + cfg.semantic_weight * losses["semantic"]
     )
-    assert logits_last is not None
     out["semantic_logits"] = logits_last.detach()
     return {**losses, **out}
 
