@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from compass.eval.zero_shot import ZeroShotRow, mean_sr_se, seed_mean, write_zero_shot_report
+from compass.eval.benchmark import mean_sr_se
+from compass.eval.zero_shot import ZeroShotRow, seed_mean, write_zero_shot_report
 
 SCENES = ["a", "b"]
 

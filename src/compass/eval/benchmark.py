@@ -10,7 +10,9 @@ their per-trial ``.csv``) from a results folder.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -256,6 +258,29 @@ def _summary_rows(
             mean = f"{100 * sum(main) / len(main):.1f}" if main else "–"
             lines.append(f"| {emb} | {model} | " + " | ".join(row) + f" | {mean} |")
     return lines
+
+
+@dataclass(frozen=True)
+class MeanSR:
+    """Mean SR over a result file's families and its standard error."""
+
+    sr: float
+    se: float
+
+    def __str__(self) -> str:
+        return f"{100 * self.sr:.1f} ± {100 * self.se:.1f}"
+
+
+def mean_sr_se(path: Path | None, scenes: list[str]) -> MeanSR | None:
+    """Mean SR over ``scenes`` and its standard error, sqrt(sum p(1-p)/n) / F (None if any is missing)."""
+    if path is None or not path.is_file():
+        return None
+    cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
+    if not all(s in cells for s in scenes):
+        return None
+    ps = [(cells[s]["sr"], cells[s]["trials"]) for s in scenes]
+    var = sum(p * (1 - p) / n for p, n in ps) / len(ps) ** 2
+    return MeanSR(sum(p for p, _ in ps) / len(ps), math.sqrt(var))
 
 
 def mean_sr(path: Path, scenes: list[str]) -> tuple[list[float | None], float | None]:

@@ -22,6 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from compass.eval.benchmark import MeanSR, mean_sr_se
 from compass.files import save_figure, write_atomic
 
 KIND_LABELS = {"physical": "physical e", "onehot": "one-hot e (nearest slot)"}
@@ -39,29 +40,6 @@ class ZeroShotRow:
     """(embedding, body count) -> result file (the first distillation seed)."""
     seeds: dict[str, list[Path]] = field(default_factory=dict)
     """embedding -> result files of the largest count's generalists, one per distillation seed."""
-
-
-@dataclass(frozen=True)
-class MeanSR:
-    """Mean SR over a result file's families and its standard error."""
-
-    sr: float
-    se: float
-
-    def __str__(self) -> str:
-        return f"{100 * self.sr:.1f} ± {100 * self.se:.1f}"
-
-
-def mean_sr_se(path: Path | None, scenes: list[str]) -> MeanSR | None:
-    """Mean SR over ``scenes`` and its standard error, sqrt(sum p(1-p)/n) / F (None if any is missing)."""
-    if path is None or not path.is_file():
-        return None
-    cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
-    if not all(s in cells for s in scenes):
-        return None
-    ps = [(cells[s]["sr"], cells[s]["trials"]) for s in scenes]
-    var = sum(p * (1 - p) / n for p, n in ps) / len(ps) ** 2
-    return MeanSR(sum(p for p, _ in ps) / len(ps), math.sqrt(var))
 
 
 Stat = Callable[[Path | None], MeanSR | None]
