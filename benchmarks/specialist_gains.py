@@ -24,8 +24,10 @@ MODELS = ("base", "specialist", "generalist-physical", "generalist-onehot")
 
 
 def summary(path: Path, scenes: tuple[str, ...]) -> tuple[dict[str, Any], MeanSR] | None:
-    """Mean SR (%) ± SE, mean WTT, collision and per-family time-out rates over ``scenes``,
-    and the unrounded mean SR (None when the file or one of the families is missing)."""
+    """A result file's row over ``scenes`` and its unrounded mean SR (None if anything is missing).
+
+    The row: mean SR (%) ± SE, mean WTT, collision and per-family time-out rates.
+    """
     stat = mean_sr_se(path, list(scenes))
     if stat is None:
         return None

@@ -65,4 +65,6 @@ def test_a_sequence_encoded_in_one_batch_steps_as_frame_by_frame():
         torch.testing.assert_close(given.post_mean, alone.post_mean, rtol=1e-5, atol=1e-5)
         state = alone.state
     other = model.step(state, rgb[:, 0], speed, route, mask, prev, image_embed=embeds[:, -1])
-    assert not torch.allclose(other.post_mean, model.step(state, rgb[:, 0], speed, route, mask, prev).post_mean)
+    assert not torch.allclose(
+        other.post_mean, model.step(state, rgb[:, 0], speed, route, mask, prev).post_mean
+    )

@@ -84,7 +84,9 @@ def test_batched_encoding_gives_the_frame_by_frame_losses():
         step = model.step_obs(state, frame(batch, k))
         state = step.state
         act += float((step.action - batch["action"][:, k]).abs().sum(-1).mean())
-        kl += float(balanced_kl(step.post_mean, step.post_std, step.prior_mean, step.prior_std, cfg.kl_alpha).mean())
+        kl += float(
+            balanced_kl(step.post_mean, step.post_std, step.prior_mean, step.prior_std, cfg.kl_alpha).mean()
+        )
         if k in (t - 1, t - 1 - t // 2):
             logits = model.decode_semantics(state)
             sem += float(semantic_loss(logits, batch["semantics"][:, k], weights)) * t / 2
