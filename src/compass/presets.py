@@ -126,7 +126,8 @@ PRESETS: dict[str, PipelineCfg] = {
         # entropy 0 (the authors use 0.01): at 0.01 Carter's specialist ended 4.7 points below its
         # base, at 0 it ended 4.5 above (69.5 vs 78.7 % mean SR, one standard run each, README Stage 2).
         # 64 scene instances, not 16: H1 67.2 -> 70.7, G1 70.3 -> 70.9 (one seed each, README);
-        # 120 iterations, not 150: training SR is flat after about 60, and the pipeline has to fit 60 min
+        # 120 iterations, not 150: the pipeline has to fit 60 min; on the same base and tasks 150 gave
+        # H1 +2.3 +- 2.4 and G1 +3.3 +- 2.5 points (paired, within noise; README, the late runs)
         record_specialists=SpecialistRecordCfg(episodes=256, num_envs=32, pool_size=16),
         distill=DistillCfg(steps=4000),
         eval=EvalCfg(trials=128, num_envs=32, held_out_trials=64, straight_trials=32),
