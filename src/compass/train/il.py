@@ -93,14 +93,12 @@ def sequence_losses(
         if k == t - 1:
             out["action_pred"] = step.action.detach()
     # the decoded steps' states in one decoder call too, each step's loss on its own slice
-    ks = [k for k, _ in decoded]
     logits = model.decode_semantics(
         WorldState(torch.cat([s.h for _, s in decoded]), torch.cat([s.z for _, s in decoded]))
     ).split(b)
-    for k, lg in zip(ks, logits, strict=True):
+    for (k, _), lg in zip(decoded, logits, strict=True):
         sem = semantic_loss(lg, batch["semantics"][:, k], weights)
         totals["semantic"] = totals["semantic"] + sem * (t / len(decode_at))
-    logits_last = logits[-1]
     losses = {k: v / t for k, v in totals.items()}
     losses["total"] = (
         cfg.action_weight * losses["action"]
@@ -108,7 +106,7 @@ def sequence_losses(
         + cfg.kl_weight * losses["kl"]
         + cfg.semantic_weight * losses["semantic"]
     )
-    out["semantic_logits"] = logits_last.detach()
+    out["semantic_logits"] = logits[-1].detach()  # the last step's (decode_at has t - 1)
     return {**losses, **out}
 
 
