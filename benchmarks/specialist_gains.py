@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from compass.eval.benchmark import MeanSR, mean_sr_se, result_file
+from compass.eval.benchmark import MeanSR, cells_mean_sr_se, result_cells, result_file
 from compass.eval.config import EvalCfg
 
 MODELS = ("base", "specialist", "generalist-physical", "generalist-onehot")
@@ -28,10 +28,12 @@ def summary(path: Path, scenes: tuple[str, ...]) -> tuple[dict[str, Any], MeanSR
 
     The row: mean SR (%) ± SE, mean WTT, collision and per-family time-out rates.
     """
-    stat = mean_sr_se(path, list(scenes))
+    if not path.is_file():
+        return None
+    cells = result_cells(path)
+    stat = cells_mean_sr_se(cells, list(scenes))
     if stat is None:
         return None
-    cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
     main = [cells[s] for s in scenes]
     n = sum(c["trials"] for c in main)
     wtts = [c["wtt"] for c in main if c["wtt"] is not None]

@@ -245,7 +245,7 @@ def _summary_rows(
             path = result_file(results_dir, model, emb)
             if not path.is_file():
                 continue
-            cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
+            cells = result_cells(path)
             row = []
             for s in [*scenes, *held]:
                 r = cells.get(s)
@@ -271,11 +271,20 @@ class MeanSR:
         return f"{100 * self.sr:.1f} ± {100 * self.se:.1f}"
 
 
+def result_cells(path: Path) -> dict[str, dict[str, Any]]:
+    """A result file's rows by family."""
+    return {r["scene"]: r for r in json.loads(path.read_text())["results"]}
+
+
 def mean_sr_se(path: Path | None, scenes: list[str]) -> MeanSR | None:
-    """Mean SR over ``scenes`` and its standard error, sqrt(sum p(1-p)/n) / F (None if any is missing)."""
+    """Mean SR over ``scenes`` and its standard error (None if the file or any family is missing)."""
     if path is None or not path.is_file():
         return None
-    cells = {r["scene"]: r for r in json.loads(path.read_text())["results"]}
+    return cells_mean_sr_se(result_cells(path), scenes)
+
+
+def cells_mean_sr_se(cells: dict[str, dict[str, Any]], scenes: list[str]) -> MeanSR | None:
+    """Mean SR over ``scenes`` of ``result_cells`` and its SE, sqrt(sum p(1-p)/n) / F (None if any is missing)."""
     if not all(s in cells for s in scenes):
         return None
     ps = [(cells[s]["sr"], cells[s]["trials"]) for s in scenes]
@@ -287,7 +296,7 @@ def mean_sr(path: Path, scenes: list[str]) -> tuple[list[float | None], float | 
     """SR per scene of one result file (None where missing) and their mean over those present."""
     if not path.is_file():
         return [None] * len(scenes), None
-    cells = {r["scene"]: r["sr"] for r in json.loads(path.read_text())["results"]}
+    cells = {s: r["sr"] for s, r in result_cells(path).items()}
     row = [cells.get(s) for s in scenes]
     have = [v for v in row if v is not None]
     return row, (sum(have) / len(have) if have else None)
