@@ -39,6 +39,11 @@ class ZeroShotCfg:
     the goals are judged on (one seed's verdict moved by up to 39 points on Carter); the other
     counts, the curve's, use the first. The stage's generalists take these, not
     ``DistillCfg.seed``; a seed other than 0 names its folder and result (``_s<seed>``)."""
+    embedding_noise: float = 0.05
+    """``DistillCfg.embedding_noise`` of the stage's physical-e generalists (one-hot: none).
+    0.05 lifted Carter's leave-one-out generalist from 63.8 to 72.9 % (3-seed means, same data
+    and batches; README, "Zero-shot"). Folder names do not carry it: give a run with another
+    value its own ``--root``."""
 
     def __post_init__(self) -> None:
         if not self.bodies or min(self.bodies) < 0:
@@ -49,6 +54,8 @@ class ZeroShotCfg:
             raise ConfigError(f"zero_shot.iterations: need >= 1, got {self.iterations}")
         if self.trials < 1:
             raise ConfigError(f"zero_shot.trials: need >= 1, got {self.trials}")
+        if not self.embedding_noise >= 0.0:
+            raise ConfigError(f"zero_shot.embedding_noise: need >= 0, got {self.embedding_noise}")
 
 
 @dataclass(frozen=True)

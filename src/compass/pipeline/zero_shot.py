@@ -29,6 +29,7 @@ from compass.policies.runs import latest_checkpoint
 from compass.presets import PipelineCfg, ZeroShotCfg
 from compass.sim.bodies import sample_bodies, save_body
 from compass.sim.embodiments import Embodiment, builtin_embodiments, get_embodiment
+from compass.train.config import DistillCfg
 from compass.train.residual_rl import train_residual
 
 SHIPPED = tuple(builtin_embodiments())
@@ -111,6 +112,17 @@ def generalists(cfg: PipelineCfg) -> list[LeftOut]:
     ]
 
 
+def distill_cfg(cfg: PipelineCfg, g: LeftOut) -> DistillCfg:
+    """The distillation config of one left-out generalist: its embedding, seed and exclusion."""
+    return replace(
+        cfg.distill,
+        embedding=g.kind,
+        seed=g.seed,
+        exclude=(g.robot,) if g.robot in cfg.rl_embodiments else (),
+        embedding_noise=cfg.zero_shot_cfg.embedding_noise if g.kind == "physical" else 0.0,
+    )
+
+
 def _scenes(cfg: PipelineCfg) -> tuple[str, ...]:
     return cfg.zero_shot_cfg.scenes or tuple(cfg.eval.scenes)
 
@@ -170,12 +182,7 @@ def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
             (
                 shipped + [z / "data" / f"{b.stem}.h5" for b in bodies[: g.n]],
                 g.folder(root),
-                replace(
-                    cfg.distill,
-                    embedding=g.kind,
-                    seed=g.seed,
-                    exclude=(g.robot,) if g.robot in cfg.rl_embodiments else (),
-                ),
+                distill_cfg(cfg, g),
             ),
         )
         for g in todo

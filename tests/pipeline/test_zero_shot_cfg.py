@@ -1,0 +1,30 @@
+"""The zero-shot stage's distillation configs: what each left-out generalist is trained with."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from compass.config import ConfigError
+from compass.pipeline.zero_shot import distill_cfg, generalists
+from compass.presets import ZeroShotCfg, get_preset
+
+
+def test_each_generalist_leaves_its_robot_out_and_only_physical_ones_get_embedding_noise():
+    base = get_preset("standard")
+    cfg = replace(base, zero_shot=True, zero_shot_cfg=replace(base.zero_shot_cfg, embedding_noise=0.05))
+    todo = generalists(cfg)
+    assert {g.kind for g in todo} == {"physical", "onehot"}
+    for g in todo:
+        d = distill_cfg(cfg, g)
+        assert d.embedding == g.kind and d.seed == g.seed
+        assert d.exclude == (() if g.robot == "digit" else (g.robot,))
+        assert d.embedding_noise == (0.05 if g.kind == "physical" else 0.0)
+    off = replace(base, zero_shot_cfg=replace(base.zero_shot_cfg, embedding_noise=0.0))
+    assert all(distill_cfg(off, g).embedding_noise == 0.0 for g in generalists(off))
+
+
+def test_a_negative_embedding_noise_is_refused():
+    with pytest.raises(ConfigError, match="embedding_noise"):
+        ZeroShotCfg(embedding_noise=-0.1)
