@@ -3,7 +3,8 @@ r"""Plot training success rate against environment steps for RL runs (the paper'
 Reads each run's TensorBoard scalars (``episode/sr``, ``env_steps``) and writes a PNG; also
 prints one JSON object per run with the final smoothed SR and, for the training SR, collision
 rate and action std (``SIXTHS``), the mean over the first and over the last sixth of the
-iterations: does PPO still move them at the end?
+iterations: does PPO still move them at the end? ``--blocks K`` adds the mean of each of those
+scalars, the learning rate and the KL over each block of K iterations (``blocks``).
 
     python benchmarks/plot_rl_curves.py --out docs/img/rl_h1.png \
         residual=runs/standard/rl/h1 scratch=runs/standard/rl_scratch/h1
@@ -48,6 +49,19 @@ def sixths(run: Path) -> dict[str, list[float]]:
     return out
 
 
+BLOCKS = SIXTHS | {"learning_rate": "policy/learning_rate", "kl": "policy/kl"}
+"""Scalars whose per-block means ``--blocks`` reports."""
+
+
+def blocks(run: Path, size: int) -> dict[str, list[float]]:
+    """Mean of each ``BLOCKS`` scalar over iterations [0, size), [size, 2 size), ..."""
+    out = {}
+    for name, tag in BLOCKS.items():
+        _, y = read_curve(run, tag)
+        out[name] = [round(float(y[i : i + size].mean()), 5) for i in range(0, len(y), size)]
+    return out
+
+
 def smooth(y: np.ndarray, window: int = 10) -> np.ndarray:
     """Trailing moving average."""
     out = np.empty_like(y)
@@ -61,7 +75,10 @@ def main() -> None:
     parser.add_argument("runs", nargs="+", help="label=run_folder")
     parser.add_argument("--out", required=True)
     parser.add_argument("--title", default="h1: residual RL vs RL from scratch")
+    parser.add_argument("--blocks", type=int, help="also print means over blocks of this many iterations")
     args = parser.parse_args()
+    if args.blocks is not None and args.blocks < 1:
+        parser.error(f"--blocks: need >= 1, got {args.blocks}")
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for item in args.runs:
         label, path = item.split("=", 1)
@@ -76,6 +93,7 @@ def main() -> None:
                     "env_steps": int(x[-1]) if len(x) else 0,
                     "final_sr_smoothed": round(float(ys[-1]), 3) if len(ys) else None,
                     "first_and_last_sixth": sixths(Path(path)),
+                    **({f"blocks_of_{args.blocks}": blocks(Path(path), args.blocks)} if args.blocks else {}),
                 }
             )
         )

@@ -30,6 +30,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 import yaml
@@ -49,20 +50,25 @@ def compass(*args: str) -> None:
         sys.exit(f"rl_budget: `{' '.join(cmd)}` exited {done.returncode}")
 
 
+def points(folder: Path) -> list[dict[str, Any]]:
+    """A budget folder's points so far, by iterations (none if it has no ``budget.jsonl``)."""
+    log = folder / "budget.jsonl"
+    if not log.is_file():
+        return []
+    return sorted((json.loads(line) for line in log.read_text().splitlines()), key=lambda p: p["iterations"])
+
+
 def plot(png: Path, folders: list[Path]) -> None:
     """Mean SR ± SE against env steps, one line per folder's ``budget.jsonl``."""
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for folder in folders:
-        log = folder / "budget.jsonl"
-        if not log.is_file():
-            sys.exit(f"rl_budget: {log}: no such file (run the budget first)")
-        points = sorted(
-            (json.loads(line) for line in log.read_text().splitlines()), key=lambda p: p["iterations"]
-        )
-        x = [p["env_steps"] / 1e6 for p in points]
-        y = [p["mean_sr"] for p in points]
-        se = [p["se"] for p in points]
-        ax.errorbar(x, y, yerr=se, marker="o", capsize=3, label=f"{points[0]['embodiment']} specialist")
+        got = points(folder)
+        if not got:
+            sys.exit(f"rl_budget: {folder / 'budget.jsonl'}: no points (run the budget first)")
+        x = [p["env_steps"] / 1e6 for p in got]
+        y = [p["mean_sr"] for p in got]
+        se = [p["se"] for p in got]
+        ax.errorbar(x, y, yerr=se, marker="o", capsize=3, label=f"{got[0]['embodiment']} specialist")
     ax.axhline(85, color="grey", ls="--", lw=1, label="goal 85 %")
     ax.set_xlabel("PPO env steps (millions)")
     ax.set_ylabel("mean SR over 4 families (%)")
@@ -114,9 +120,7 @@ def main() -> None:
     cfg = yaml.safe_load((args.out / "config.yaml").read_text())["residual_ppo"]
     steps_per_iteration = cfg["num_envs"] * cfg["steps_per_env"]
     log = args.out / "budget.jsonl"
-    done = (
-        {json.loads(line)["iterations"] for line in log.read_text().splitlines()} if log.exists() else set()
-    )
+    done = {p["iterations"] for p in points(args.out)}
     scenes = list(EvalCfg().scenes)
     for n in counts:
         if n in done:
