@@ -12,6 +12,7 @@ pool they started on.
     python benchmarks/zero_shot_stage.py --root runs/zsn/standard --embedding-noise 0.05
     python benchmarks/zero_shot_stage.py --root runs/zsb/standard --embedding-noise 0.05 \
         --iterations 60 --bodies 16 --rl-pool-size 16
+    python benchmarks/zero_shot_stage.py --root runs/zss/standard --body-policy shared --bodies 16
 """
 
 from __future__ import annotations
@@ -39,6 +40,12 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, help="ZeroShotCfg.iterations: PPO iterations per body")
     parser.add_argument("--bodies", help="ZeroShotCfg.bodies: comma-separated body counts")
     parser.add_argument("--rl-pool-size", type=int, help="the bodies' PPO scene instances")
+    parser.add_argument(
+        "--body-policy",
+        choices=["specialists", "shared"],
+        help="ZeroShotCfg.body_policy: what drives the bodies",
+    )
+    parser.add_argument("--shared-iterations", type=int, help="ZeroShotCfg.shared_iterations")
     parser.add_argument("--workers", type=int, default=available_cpus())
     args = parser.parse_args()
     if not (args.root / "il").is_dir():
@@ -52,6 +59,10 @@ def main() -> None:
             zs = replace(zs, iterations=args.iterations)
         if args.bodies is not None:
             zs = replace(zs, bodies=tuple(int(v) for v in args.bodies.split(",")))
+        if args.body_policy is not None:
+            zs = replace(zs, body_policy=args.body_policy)
+        if args.shared_iterations is not None:
+            zs = replace(zs, shared_iterations=args.shared_iterations)
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     rl = base.rl if args.rl_pool_size is None else replace(base.rl, pool_size=args.rl_pool_size)

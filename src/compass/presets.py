@@ -11,6 +11,9 @@ from compass.eval.config import EvalCfg
 from compass.sim.simcfg import CameraCfg
 from compass.train.config import DistillCfg, ILCfg, ResidualPPOCfg
 
+BODY_POLICIES = ("specialists", "shared")
+"""``ZeroShotCfg.body_policy`` values."""
+
 
 @dataclass(frozen=True)
 class ZeroShotCfg:
@@ -45,7 +48,22 @@ class ZeroShotCfg:
     and batches; README, "Zero-shot"). Folder names do not carry it: give a run with another
     value its own ``--root``."""
 
+    body_policy: str = "specialists"
+    """What drives the random bodies for their datasets: ``specialists``, one residual
+    specialist per body (``iterations`` each), or ``shared``, one residual policy trained
+    across all the bodies with their physical embedding as input (``ResidualPPOCfg.bodies``;
+    ``shared_iterations`` in all), recorded on each body. A root keeps the one it was run with."""
+    shared_iterations: int = 240
+    """PPO iterations of the ``shared`` policy. At standard (64 envs, 16 bodies: 4 envs each) 240
+    is half the env steps of 16 specialists of 30 iterations."""
+
     def __post_init__(self) -> None:
+        if self.body_policy not in BODY_POLICIES:
+            raise ConfigError(
+                f"zero_shot.body_policy: one of {', '.join(BODY_POLICIES)}, got '{self.body_policy}'"
+            )
+        if self.shared_iterations < 1:
+            raise ConfigError(f"zero_shot.shared_iterations: need >= 1, got {self.shared_iterations}")
         if not self.bodies or min(self.bodies) < 0:
             raise ConfigError(f"zero_shot.bodies: need counts >= 0, got {list(self.bodies)}")
         if not self.seeds or min(self.seeds) < 0 or len(set(self.seeds)) != len(self.seeds):

@@ -268,6 +268,11 @@ CASES = [
         lambda t: ["train", "il", "--data", "d.h5", "--out", "/proc/il"],
         "cannot write",
     ),
+    Case(
+        "pipeline-body-policy-without-zero-shot",
+        lambda t: ["pipeline", "--preset", "quick", "--root", str(t / "runs"), "--body-policy", "shared"],
+        "add --zero-shot",
+    ),
 ]
 
 

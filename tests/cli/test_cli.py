@@ -138,3 +138,32 @@ def test_cli_refuses_bad_worker_flags() -> None:
     assert main(["pipeline", "--workers", "0"]) == 2
     assert main(["pipeline", "--workers", "many"]) == 2
     assert main(["benchmark", "--job-threads", "0"]) == 2
+
+
+def test_train_rl_on_a_comma_list_trains_one_policy_shared_by_those_robots(tiny_base_run, tmp_path, capsys):
+    """``--embodiment h1,spot,carter``: one shared residual policy (its batch cut to 3 x 2 envs);
+    ``compass record`` then needs the robot to record, and ``compass eval`` runs it on a robot it never saw."""
+    from compass.policies.loading import load_specialist
+
+    out = tmp_path / "rl"
+    args = ["train", "rl", "--embodiment", "h1,spot,carter", "--base", str(tiny_base_run), "--out", str(out)]
+    assert main([*args, "--preset", "quick", "--iterations", "1", "--set", "steps_per_env=2"]) == 0
+    spec = load_specialist(out)
+    assert spec.cfg.bodies == ("h1", "spot", "carter")
+    capsys.readouterr()  # the training's progress bar
+    record = [
+        "record",
+        "--policy",
+        str(out),
+        "--out",
+        str(tmp_path / "d.h5"),
+        "--episodes",
+        "1",
+        "--num-envs",
+        "1",
+    ]
+    assert main(record) == 2 and "name the one to record" in _only_error_line(capsys)
+    assert main([*record, "--embodiment", "g1", "--scene", "office"]) == 0
+    evaluate = ["eval", "--policy", str(out), "--embodiment", "digit", "--scenes", "office", "--trials", "1"]
+    assert main([*evaluate, "--num-envs", "1", "--out", str(tmp_path / "e.json")]) == 0
+    assert (tmp_path / "e.json").is_file()

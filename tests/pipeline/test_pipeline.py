@@ -351,3 +351,37 @@ def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_cop
     assert zero_shot_done(replace(CFG, zero_shot=True), root)  # a rerun skips the stage
     (z / "table.md").unlink()
     assert not zero_shot_done(replace(CFG, zero_shot=True), root)
+
+
+def test_the_zero_shot_stage_can_drive_its_bodies_with_one_shared_residual_policy(run_copy):
+    """``body_policy="shared"``: one residual policy across the bodies (no per-body specialist),
+    recorded on each body; the root then refuses the other body policy."""
+    import h5py
+
+    from compass.config import ConfigError
+    from compass.jobs import Workers
+    from compass.pipeline.zero_shot import run_zero_shot, zero_shot_done
+
+    root = run_copy / "quick"
+    zs = replace(CFG.zero_shot_cfg, body_policy="shared", shared_iterations=2)
+    cfg = replace(CFG, zero_shot=True, zero_shot_cfg=zs)
+    run_zero_shot(cfg, root, Workers())
+    z = root / "zero_shot"
+    bodies = [str(p.resolve()) for p in sorted((z / "bodies").glob("*.yaml"))]
+    assert sorted(p.name for p in (z / "rl").iterdir()) == ["shared"]
+    meta = read_meta(latest_checkpoint(z / "rl" / "shared"))
+    assert meta["spec"]["bodies"] == bodies and meta["spec"]["embodiment"] == "shared" and meta["step"] == 2
+    for body in bodies:
+        with h5py.File(z / "data" / f"{Path(body).stem}.h5") as f:
+            assert f.attrs["embodiment"] == body and f.attrs["specialist"] == str(
+                (z / "rl" / "shared").resolve()
+            )
+    for robot in ("h1", "digit"):  # the shared policy itself, on each robot it never saw
+        report = json.loads((z / "results" / f"shared_{robot}.json").read_text())
+        assert report["embodiment"] == robot and [r["scene"] for r in report["results"]] == list(zs.scenes)
+    assert "| h1 | " in (table := (z / "table.md").read_text()) and "shared residual" in table
+    assert zero_shot_done(cfg, root)
+    (z / "results" / "shared_digit.json").unlink()
+    assert not zero_shot_done(cfg, root)  # its cells count
+    with pytest.raises(ConfigError, match="body_policy 'shared'"):
+        run_zero_shot(replace(CFG, zero_shot=True), root, Workers())

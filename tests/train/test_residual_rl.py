@@ -13,12 +13,15 @@ from compass.config import ConfigError
 from compass.data.config import SpecialistRecordCfg
 from compass.data.specialists import record_specialist
 from compass.eval.evaluate import PolicyView, sensors_of
+from compass.models.generalist import physical_embedding
 from compass.models.residual import depth_scan_size
 from compass.policies.closed_loop import SpecialistPolicy
 from compass.policies.loading import load_base_policy, load_specialist
 from compass.policies.runs import latest_checkpoint, read_meta
 from compass.policies.steps import build_step
 from compass.presets import get_preset
+from compass.sim.bodies import sample_bodies, save_body
+from compass.sim.embodiments import get_embodiment
 from compass.sim.simcfg import SimCfg
 from compass.train.config import ResidualPPOCfg
 from compass.train.residual_env import ResidualNavEnv
@@ -91,6 +94,51 @@ def test_a_depth_seeing_actor_starts_at_the_base_and_reads_the_scan_of_the_image
     assert not (tmp_path / "d.h5").exists()
     with pytest.raises(ValueError, match="depth_actor_pool"):
         ResidualPPOCfg(depth_actor_pool=-1)
+
+
+def test_one_residual_policy_shared_by_several_bodies_reads_each_rows_embedding(
+    tiny_base_run, open_scene, tmp_path
+):
+    """``ResidualPPOCfg.bodies``: rows of each body carry its physical embedding, the actor starts at
+    the base, the trained run drives (and records) whichever robot it is given, and does not export."""
+    import h5py
+
+    body = save_body(sample_bodies(1, seed=5, kinds=("quadruped",))[0], tmp_path)
+    bodies = ("h1", str(body))
+    cfg = ResidualPPOCfg(
+        num_envs=4, pool_size=2, bodies=bodies, steps_per_env=2, iterations=1, scene=open_scene
+    )
+    base = load_base_policy(tiny_base_run)
+    sim = SimCfg(num_envs=4, scene=open_scene, pool_size=2, camera=TINY_CAMERA)
+    env = ResidualNavEnv(sim, base, bodies=[get_embodiment(b) for b in bodies])
+    obs = env.get_observations()
+    e_h1, e_body = physical_embedding(get_embodiment("h1")), physical_embedding(get_embodiment(body))
+    assert torch.equal(obs["embedding"], torch.stack([e_h1, e_h1, e_body, e_body]))
+    actor, critic = build_models(env, base, cfg)
+    assert actor.obs_groups == ["policy", "embedding"] and critic.obs_groups == ["policy", "embedding"]
+    assert torch.equal(env.composite_action(actor(obs)), env.base_action)
+    out = train_residual(tiny_base_run, tmp_path / "rl", cfg, show_progress=False)
+    spec = load_specialist(out)
+    assert spec.cfg.shared and spec.cfg.embodiment == "shared" and spec.cfg.bodies == bodies
+    with pytest.raises(ValueError, match="needs the embodiment"):
+        SpecialistPolicy(spec, 2)
+    with torch.no_grad():  # a trained actor's embedding weights: the command then depends on the body
+        spec.actor.mlp[0].weight[:, -e_h1.shape[0] :].normal_()
+        spec.actor.mlp[-1].weight.normal_()
+    raw = env.sim.envs[0].observe()
+    on_h1 = SpecialistPolicy(spec, 2, embodiment=get_embodiment("h1")).act(raw)
+    on_spot = SpecialistPolicy(spec, 2, embodiment=get_embodiment("spot")).act(raw)
+    assert not torch.allclose(on_h1, on_spot)
+    record = SpecialistRecordCfg(episodes=1, num_envs=1, pool_size=1, scene=open_scene)
+    with pytest.raises(ConfigError, match="name the one to record"):
+        record_specialist(out, tmp_path / "d.h5", record)
+    data = record_specialist(out, tmp_path / "d.h5", record, embodiment=str(body))
+    with h5py.File(data) as f:
+        assert f.attrs["embodiment"] == str(body) and f["p_hat"].shape[0] > 0
+    with pytest.raises(ConfigError, match="shared by 2 bodies"):
+        build_step(out, "h1")
+    with pytest.raises(ValueError, match="multiple of the 2 bodies"):
+        ResidualPPOCfg(num_envs=5, pool_size=2, bodies=bodies)
 
 
 def test_a_replanned_route_feeds_the_base_the_way_round_an_unmapped_bin(tiny_base_run, tmp_path):

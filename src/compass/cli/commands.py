@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from compass import threads
-from compass.config import override
+from compass.config import ConfigError, override
 from compass.sim.simcfg import CameraCfg, SimCfg
 
 if TYPE_CHECKING:
@@ -131,6 +131,11 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, ablations=True)
     if args.zero_shot:
         cfg = dataclasses.replace(cfg, zero_shot=True)
+    if args.body_policy is not None:
+        if not args.zero_shot:
+            raise ConfigError("--body-policy applies to the zero-shot stage: add --zero-shot")
+        zs = dataclasses.replace(cfg.zero_shot_cfg, body_policy=args.body_policy)
+        cfg = dataclasses.replace(cfg, zero_shot_cfg=zs)
     root = Path(args.root) / cfg.name if args.root else Path("runs") / cfg.name
     try:
         run_pipeline(cfg, root, force=args.force, workers=workers_of(args))
@@ -210,9 +215,10 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     from compass.presets import get_preset
     from compass.train.residual_rl import train_residual
 
+    robots = tuple(r for r in args.embodiment.split(",") if r)
     cfg = dataclasses.replace(
         get_preset(args.preset).rl,
-        embodiment=args.embodiment,
+        embodiment=robots[0] if len(robots) == 1 else args.embodiment,
         residual=not args.scratch,
         depth_critic=args.depth_critic,
         curriculum=args.curriculum,
@@ -222,6 +228,8 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, iterations=args.iterations)
     if args.scene is not None:
         cfg = dataclasses.replace(cfg, scene=args.scene)
+    if len(robots) > 1:
+        cfg = cfg.shared_by(robots)
     cfg = override(cfg, args.set)
     from compass.train import distributed
 
@@ -250,7 +258,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     cfg = SpecialistRecordCfg(
         episodes=args.episodes, scene=args.scene, num_envs=args.num_envs, seed=args.seed
     )
-    record_specialist(args.policy, out, cfg)
+    record_specialist(args.policy, out, cfg, embodiment=args.embodiment)
     print(f"wrote {out}")
     return 0
 
@@ -277,7 +285,7 @@ def cmd_distill(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     """``compass eval``: closed-loop SR / WTT per scene family, JSON result file."""
     from compass.eval.evaluate import evaluate, format_table
-    from compass.policies.closed_loop import policy_factory
+    from compass.policies.closed_loop import policy_camera, policy_factory
 
     name, factory = policy_factory(args.policy)
     scenes = [s for s in args.scenes.split(",") if s]
@@ -293,6 +301,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         seed=args.seed,
         route=args.route,
         map_mismatch=args.map_mismatch,
+        camera=policy_camera(args.policy),  # the image size its models were trained on
     )
     print(format_table(report))
     if out is not None:

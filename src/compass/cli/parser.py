@@ -227,6 +227,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also train random bodies and evaluate leave-one-out generalists on robots they never saw",
     )
+    pipeline.add_argument(
+        "--body-policy",
+        choices=("specialists", "shared"),
+        default=None,
+        help="with --zero-shot: drive the random bodies with one specialist each (the preset's) "
+        "or one residual policy shared by them all",
+    )
     _add_worker_flags(pipeline)
 
     bench = commands.add_parser(
@@ -274,7 +281,12 @@ def build_parser() -> argparse.ArgumentParser:
     il.set_defaults(handler=handlers.cmd_train_il)
 
     rl = train_commands.add_parser("rl", help="stage 2: residual PPO specialist on the frozen base")
-    rl.add_argument("--embodiment", required=True, help="robot to specialise for")
+    rl.add_argument(
+        "--embodiment",
+        required=True,
+        help="robot to specialise for; a comma list of robots (names or YAML): one residual policy shared "
+        "by them all, fed each one's physical embedding",
+    )
     rl.add_argument("--base", required=True, help="base-policy run folder (stage 1)")
     rl.add_argument("--out", required=True, type=_out_dir, help="run folder (resumed if it has checkpoints)")
     rl.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
@@ -306,6 +318,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     rec = commands.add_parser("record", help="stage 3: roll out a specialist for distillation")
     rec.add_argument("--policy", required=True, help="specialist run folder")
+    rec.add_argument(
+        "--embodiment",
+        default=None,
+        help="the robot to record (needed for a policy shared by several bodies)",
+    )
     rec.add_argument(
         "--out", required=True, type=_out_file(".h5", ".hdf5"), help="output .h5 (an existing one is resumed)"
     )

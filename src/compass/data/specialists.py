@@ -24,6 +24,7 @@ from compass.data.config import SpecialistRecordCfg
 from compass.data.episodes import EpisodeBuffers, EpisodeWriter, Fields, read_validated, stack_episode
 from compass.policies.closed_loop import SpecialistPolicy
 from compass.policies.loading import load_specialist
+from compass.sim.embodiments import same_robot
 from compass.sim.env import NavVecEnv
 from compass.sim.simcfg import SimCfg
 
@@ -46,9 +47,23 @@ def record_specialist(
     out: str | Path,
     cfg: SpecialistRecordCfg,
     progress: Callable[[int, int], None] | None = None,
+    embodiment: str | None = None,
 ) -> Path:
-    """Roll out a specialist (deterministic mean) and write its episodes (resumable)."""
+    """Roll out a specialist (deterministic mean) and write its episodes (resumable).
+
+    A residual policy shared by several bodies records the robot ``embodiment`` (a name or a
+    YAML path: the dataset's ``embodiment``); a specialist records its own robot.
+    """
     spec = load_specialist(run_dir)
+    if spec.cfg.shared and embodiment is None:
+        raise ConfigError(
+            f"{run_dir}: this residual policy is shared by several bodies: name the one to record"
+        )
+    if not spec.cfg.shared and embodiment is not None and not same_robot(embodiment, spec.cfg.embodiment):
+        raise ConfigError(
+            f"{run_dir}: this specialist was trained for '{spec.cfg.embodiment}', not '{embodiment}'"
+        )
+    robot = embodiment if spec.cfg.shared and embodiment is not None else spec.cfg.embodiment
     if spec.cfg.depth_pool > 0:
         raise ConfigError(
             f"{run_dir}: this specialist's actor also sees the depth image "
@@ -62,7 +77,7 @@ def record_specialist(
         out,
         specialist_fields(p_dim),
         {
-            "embodiment": spec.cfg.embodiment,
+            "embodiment": robot,
             "scene": cfg.scene,
             "seed": cfg.seed,
             "specialist": str(Path(run_dir).resolve()),
@@ -76,7 +91,7 @@ def record_specialist(
         sim = SimCfg(
             num_envs=cfg.num_envs,
             scene=cfg.scene,
-            embodiment=spec.cfg.embodiment,
+            embodiment=robot,
             pool_size=cfg.pool_size,
             camera=spec.camera,
             seed=cfg.seed + 1000 * writer.episodes,
@@ -84,7 +99,7 @@ def record_specialist(
             route=spec.cfg.route,
         )
         env = NavVecEnv(sim)
-        policy = SpecialistPolicy(spec, env.num_envs)
+        policy = SpecialistPolicy(spec, env.num_envs, embodiment=env.embodiment)
         buffers = EpisodeBuffers(env.num_envs)
         with torch.inference_mode():
             obs, _ = env.reset()

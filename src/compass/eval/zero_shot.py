@@ -40,6 +40,9 @@ class ZeroShotRow:
     """(embedding, body count) -> result file (the first distillation seed)."""
     seeds: dict[str, list[Path]] = field(default_factory=dict)
     """embedding -> result files of the largest count's generalists, one per distillation seed."""
+    shared: Path | None = None
+    """With ``ZeroShotCfg.body_policy`` ``shared``: the residual policy shared by the random bodies,
+    driving this robot itself (it saw none of the shipped robots)."""
 
 
 Stat = Callable[[Path | None], MeanSR | None]
@@ -153,6 +156,25 @@ def _goal_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
     return lines
 
 
+def _shared_lines(rows: list[ZeroShotRow], stat: Stat) -> list[str]:
+    """The residual policy shared by the random bodies, run on each left-out robot itself."""
+    if all(row.shared is None for row in rows):
+        return []
+    lines = [
+        "",
+        "The residual policy shared by the random bodies (trained on none of these robots), driving each "
+        "robot itself with its physical embedding:",
+        "",
+        "| robot | base | own specialist | shared residual | − base |",
+        "|---|---|---|---|---|",
+    ]
+    for row in rows:
+        base, spec, shared = stat(row.base), stat(row.specialist), stat(row.shared)
+        diff = "–" if shared is None or base is None else f"{100 * (shared.sr - base.sr):+.1f}"
+        lines.append(f"| {row.robot} | {_cell(base)} | {_cell(spec)} | {_cell(shared)} | {diff} |")
+    return lines
+
+
 def write_zero_shot_report(
     out_dir: Path, scenes: list[str], trials: int, counts: list[int], rows: list[ZeroShotRow]
 ) -> Path:
@@ -178,9 +200,11 @@ def write_zero_shot_report(
             + " | ".join(_cell(gens[c]) for c in cols)
             + " |"
         )
-        for model, v, n in [("base", base, None), ("specialist", spec, None)] + [
-            (f"generalist-{k}", gens[(k, c)], c) for k, c in cols
-        ]:
+        for model, v, n in [
+            ("base", base, None),
+            ("specialist", spec, None),
+            ("shared", stat(row.shared), None),
+        ] + [(f"generalist-{k}", gens[(k, c)], c) for k, c in cols]:
             if v is not None:
                 records.append({"robot": row.robot, "model": model, "bodies": n, "mean_sr": v.sr, "se": v.se})
         for kind, paths in row.seeds.items():
@@ -192,6 +216,7 @@ def write_zero_shot_report(
                 )  # fmt: skip
     lines += _seed_lines(rows, stat, max(counts))
     lines += _goal_lines(rows, stat, max(counts))
+    lines += _shared_lines(rows, stat)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(
         out_dir / "results.json",

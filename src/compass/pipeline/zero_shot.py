@@ -1,7 +1,9 @@
 """The zero-shot stage (``compass pipeline --zero-shot``): generalists on robots they never saw.
 
 Random bodies (``compass.sim.bodies``, none within ``ZeroShotCfg.min_distance`` of a shipped
-robot) each get a residual specialist on the frozen base and a recorded dataset. Then, for
+robot) each get a residual specialist on the frozen base (or, with ``ZeroShotCfg.body_policy``
+``shared``, one residual policy is trained across them all, ``rl/shared``) and a recorded
+dataset. Then, for
 each robot of ``PipelineCfg.rl_embodiments`` and for digit, and for each body count ``n`` of
 ``ZeroShotCfg.bodies``, a generalist of each embedding is distilled from the shipped
 specialists' datasets without that robot's plus the first ``n`` bodies' datasets, and
@@ -18,6 +20,7 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from compass.config import ConfigError
 from compass.data.specialists import record_specialist
 from compass.eval.benchmark import result_file
 from compass.eval.cells import Cell, cell_done, evaluate_cells
@@ -29,7 +32,7 @@ from compass.policies.runs import latest_checkpoint
 from compass.presets import PipelineCfg, ZeroShotCfg
 from compass.sim.bodies import sample_bodies, save_body
 from compass.sim.embodiments import Embodiment, builtin_embodiments, get_embodiment
-from compass.train.config import DistillCfg
+from compass.train.config import DistillCfg, ResidualPPOCfg
 from compass.train.residual_rl import train_residual
 
 SHIPPED = tuple(builtin_embodiments())
@@ -127,9 +130,20 @@ def _scenes(cfg: PipelineCfg) -> tuple[str, ...]:
     return cfg.zero_shot_cfg.scenes or tuple(cfg.eval.scenes)
 
 
+def shared_result(root: Path, robot: str) -> Path:
+    """The result file of the residual policy shared by the bodies (``rl/shared``), driving ``robot``."""
+    return result_file(_dir(root) / "results", "shared", robot)
+
+
 def _cells(cfg: PipelineCfg, root: Path) -> list[Cell]:
     scenes, trials = _scenes(cfg), cfg.zero_shot_cfg.trials
-    return [Cell(g.folder(root), g.robot, g.result(root), scenes, trials=trials) for g in generalists(cfg)]
+    cells = [Cell(g.folder(root), g.robot, g.result(root), scenes, trials=trials) for g in generalists(cfg)]
+    if cfg.zero_shot_cfg.body_policy == "shared":
+        shared = _dir(root) / "rl" / "shared"
+        cells += [
+            Cell(shared, r, shared_result(root, r), scenes, trials=trials) for r in left_out_robots(cfg)
+        ]
+    return cells
 
 
 class _Clock:
@@ -147,29 +161,77 @@ class _Clock:
         merge_json(self.path, {part: {"jobs": count, "seconds": round(seconds, 1)}})
 
 
-def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
-    """Train the bodies' specialists, record them, distil and evaluate the left-out generalists."""
-    if not cfg.zero_shot:
-        return
+def shared_rl_cfg(cfg: PipelineCfg, bodies: list[Path]) -> ResidualPPOCfg:
+    """The config of the residual policy shared by ``bodies`` (``ZeroShotCfg.body_policy`` ``shared``).
+
+    ``PipelineCfg.rl`` with ``shared_iterations``, shared by the bodies (``ResidualPPOCfg.shared_by``).
+    """
+    rl = replace(cfg.rl, iterations=cfg.zero_shot_cfg.shared_iterations)
+    return rl.shared_by(tuple(str(b) for b in bodies))
+
+
+def _check_body_policy(z: Path, policy: str) -> None:
+    """Record the root's body policy, or refuse a run with another one (its data would mix in)."""
+    mark = z / "body_policy.txt"
+    if mark.is_file() and (was := mark.read_text().strip()) != policy:
+        raise ConfigError(
+            f"{z}: this zero-shot stage was run with body_policy '{was}', not '{policy}': "
+            "give the other its own --root (or remove the folder)"
+        )
+    z.mkdir(parents=True, exist_ok=True)
+    mark.write_text(policy + "\n")
+
+
+def _body_data_jobs(
+    cfg: PipelineCfg, root: Path, bodies: list[Path], clock: _Clock, workers: Workers
+) -> None:
+    """Train what drives the bodies and record each body's dataset (whatever is missing)."""
     zs, z = cfg.zero_shot_cfg, _dir(root)
-    bodies = body_files(cfg, root)
-    clock = _Clock(z / "timings.json")
-    rl = replace(cfg.rl, iterations=zs.iterations or cfg.rl.iterations)
-    jobs = [
-        Job(f"rl {b.stem}", train_residual, (root / "il", z / "rl" / b.stem, replace(rl, embodiment=str(b))))
-        for b in bodies
-        if not trained_to(z / "rl" / b.stem, rl.iterations)
-    ]
-    run_jobs(jobs, workers, stage="zero_shot rl")
-    clock.lap("rl", len(jobs), "body specialist(s)")
     episodes = cfg.record_specialists.episodes
+    todo = [b for b in bodies if not recorded(z / "data" / f"{b.stem}.h5", episodes)]
+    if zs.body_policy == "shared":
+        rl, folder = shared_rl_cfg(cfg, bodies), z / "rl" / "shared"
+        if todo and not trained_to(folder, rl.iterations):  # one job: in this process, on all its threads
+            run_jobs(
+                [Job("rl shared", train_residual, (root / "il", folder, rl))], Workers(), stage="zero_shot rl"
+            )
+            clock.lap("rl", 1, f"policy shared by {len(bodies)} bodies")
+        drivers: dict[Path, tuple[Path, str | None]] = {b: (folder, str(b)) for b in todo}
+    else:
+        rl = replace(cfg.rl, iterations=zs.iterations or cfg.rl.iterations)
+        jobs = [
+            Job(
+                f"rl {b.stem}",
+                train_residual,
+                (root / "il", z / "rl" / b.stem, replace(rl, embodiment=str(b))),
+            )
+            for b in bodies
+            if not trained_to(z / "rl" / b.stem, rl.iterations)
+        ]
+        run_jobs(jobs, workers, stage="zero_shot rl")
+        clock.lap("rl", len(jobs), "body specialist(s)")
+        drivers = {b: (z / "rl" / b.stem, None) for b in todo}
     jobs = [
-        Job(f"record {b.stem}", record_specialist, (z / "rl" / b.stem, data, cfg.record_specialists))
-        for b in bodies
-        if not recorded(data := z / "data" / f"{b.stem}.h5", episodes)
+        Job(
+            f"record {b.stem}",
+            record_specialist,
+            (run, z / "data" / f"{b.stem}.h5", cfg.record_specialists, None, robot),
+        )
+        for b, (run, robot) in drivers.items()
     ]
     run_jobs(jobs, workers, stage="zero_shot record")
     clock.lap("record", len(jobs), "body dataset(s)")
+
+
+def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
+    """Train what drives the bodies, record them, distil and evaluate the left-out generalists."""
+    if not cfg.zero_shot:
+        return
+    zs, z = cfg.zero_shot_cfg, _dir(root)
+    _check_body_policy(z, zs.body_policy)
+    bodies = body_files(cfg, root)
+    clock = _Clock(z / "timings.json")
+    _body_data_jobs(cfg, root, bodies, clock, workers)
     shipped = sorted((root / "data").glob("*.h5"))
     todo = generalists(cfg)
     for robot in left_out_robots(cfg):
@@ -192,7 +254,7 @@ def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     clock.lap("distill", len(jobs), "generalist(s)")
     cells = [c for c in _cells(cfg, root) if not cell_done(c.out, c.scenes)]
     evaluate_cells(cells, cfg.eval, cfg.camera, workers, "zero_shot eval")
-    clock.lap("eval", len(cells), "left-out cell(s)")
+    clock.lap("eval", len(cells), "left-out cell(s)")  # with a shared body policy: its own cells too
     table = _write_report(cfg, root)
     print(table.read_text())
     print(f"zero-shot curve: {table.parent / 'curve.png'}")
@@ -211,6 +273,7 @@ def _write_report(cfg: PipelineCfg, root: Path) -> Path:
                 kind: [g.result(root) for g in todo if g.robot == robot and g.n == top and g.kind == kind]
                 for kind in EMBEDDINGS
             },
+            shared=shared_result(root, robot) if cfg.zero_shot_cfg.body_policy == "shared" else None,
         )
         for robot in left_out_robots(cfg)
     ]

@@ -14,11 +14,13 @@ from typing import Protocol
 import torch
 from tensordict import TensorDict
 
+from compass.models.generalist import physical_embedding
 from compass.models.world_model import BaseNavigator, StepOutput, WorldState
 from compass.policies.compose import actor_input, compose, residual_input
 from compass.policies.loading import LoadedGeneralist, LoadedPolicy, Specialist, embedding_for, load
 from compass.sim.embodiments import Embodiment
 from compass.sim.env import NavVecEnv
+from compass.sim.simcfg import CameraCfg
 from compass.teacher.controller import Teacher
 
 
@@ -89,10 +91,18 @@ class SpecialistPolicy:
     """Frozen base + residual actor in closed loop: a_base + a_res.
 
     a_res is the actor's mean (the benchmark, recording and export), or with ``sampled`` a
-    sample of its Gaussian, as in PPO's rollouts (for measuring what the noise does).
+    sample of its Gaussian, as in PPO's rollouts (for measuring what the noise does). A policy
+    shared by several bodies (``SpecialistSpec.bodies``) needs the ``embodiment`` it drives:
+    its actor reads that robot's physical embedding.
     """
 
-    def __init__(self, specialist: Specialist, num_envs: int, sampled: bool = False):
+    def __init__(
+        self,
+        specialist: Specialist,
+        num_envs: int,
+        sampled: bool = False,
+        embodiment: Embodiment | None = None,
+    ):
         self.base = BasePolicy(specialist.base, num_envs)
         self.actor = specialist.actor
         self.residual = specialist.cfg.residual
@@ -100,6 +110,12 @@ class SpecialistPolicy:
         self.sensors = ("depth",) if self.depth_pool > 0 else ()
         """Sensor keys beyond the camera image this policy reads (``compass.sim.env.SENSOR_KEYS``)."""
         self.sampled = sampled
+        self.embedding: torch.Tensor | None = None
+        """A shared policy's input: the driven robot's physical embedding (16,)."""
+        if specialist.cfg.shared:
+            if embodiment is None:
+                raise ValueError("a residual policy shared by several bodies needs the embodiment it drives")
+            self.embedding = physical_embedding(embodiment)
 
     def reset(self, mask: torch.Tensor) -> None:
         """Zero the base's state of envs whose episode (re)starts."""
@@ -111,7 +127,7 @@ class SpecialistPolicy:
         """The command of the rows ``ids`` (a_base + a_res) and the actor's input (p_hat, depth scan)."""
         out = self.base.step(obs, ids)
         rows = obs if ids is None else {key: obs[key][ids] for key in ("goal_heading", *self.sensors)}
-        td = actor_input(out.policy_state, rows, self.depth_pool)
+        td = actor_input(out.policy_state, rows, self.depth_pool, self.embedding)
         return compose(out.action, self.actor(td, stochastic_output=self.sampled), self.residual), td
 
     @torch.no_grad()
@@ -177,11 +193,19 @@ def policy_factory(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy]]:
     return loaded.name, loaded_factory(loaded)
 
 
+def policy_camera(spec: str) -> CameraCfg | None:
+    """The camera a run folder's models were trained with (None for ``teacher``: any camera)."""
+    if spec == "teacher":
+        return None
+    cfg = load(spec, hint="a run folder, or 'teacher'").base.cfg
+    return CameraCfg(cfg.image_height, cfg.image_width)
+
+
 def loaded_factory(loaded: LoadedPolicy) -> Callable[[NavVecEnv], Policy]:
     """The factory of a policy for an env batch from an already loaded run folder."""
     if loaded.specialist is not None:
         specialist = loaded.specialist
-        return lambda env: SpecialistPolicy(specialist, env.num_envs)
+        return lambda env: SpecialistPolicy(specialist, env.num_envs, embodiment=env.embodiment)
     if loaded.generalist is not None:
         generalist, base = loaded.generalist, loaded.base
         return lambda env: GeneralistPolicy(generalist, base, env.embodiment, env.num_envs)

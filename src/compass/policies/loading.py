@@ -19,7 +19,7 @@ import torch
 from tensordict import TensorDict
 
 from compass.config import from_dict
-from compass.models.config import GeneralistCfg, WorldModelCfg
+from compass.models.config import PHYSICAL_DIM, GeneralistCfg, WorldModelCfg
 from compass.models.generalist import (
     Generalist,
     nearest_trained,
@@ -71,6 +71,19 @@ class SpecialistSpec:
     """The route it was trained on (``SimCfg.route``)."""
     depth_pool: int = 0
     """> 0: its actor also sees the depth image min-pooled this much (``ResidualPPOCfg.depth_actor_pool``)."""
+    bodies: tuple[str, ...] = ()
+    """Non-empty: one residual policy shared by these bodies (``ResidualPPOCfg.bodies``; then
+    ``embodiment`` is ``shared``): its actor also reads the physical embedding of the robot it
+    drives, so it runs on any robot, seen or not."""
+
+    @property
+    def shared(self) -> bool:
+        """Whether the actor reads a body embedding (a policy shared by several bodies)."""
+        return bool(self.bodies)
+
+
+SHARED = "shared"
+"""``SpecialistSpec.embodiment`` of a residual policy shared by several bodies."""
 
 
 @dataclass
@@ -84,13 +97,19 @@ class Specialist:
 
 
 def residual_actor(
-    base: BaseNavigator, residual: bool, init_std: float = 0.1, depth_pool: int = 0
+    base: BaseNavigator, residual: bool, init_std: float = 0.1, depth_pool: int = 0, shared: bool = False
 ) -> ResidualActor:
-    """A residual actor for ``base`` (p_hat of size policy_dim + 2, + the depth scan), untrained."""
+    """A residual actor for ``base``, untrained.
+
+    Its input: p_hat (policy_dim + 2), + the depth scan with ``depth_pool``, + the physical
+    embedding when ``shared`` by several bodies.
+    """
     groups = {"policy": torch.zeros(1, base.cfg.policy_dim + 2)}
     if depth_pool > 0:
         size = depth_scan_size(base.cfg.image_height, base.cfg.image_width, depth_pool)
         groups["depth_scan"] = torch.zeros(1, size)
+    if shared:
+        groups["embedding"] = torch.zeros(1, PHYSICAL_DIM)
     obs = TensorDict(groups, batch_size=[1])
     return ResidualActor(
         obs, {"actor": list(groups)}, "actor", 3, base, init_std=init_std, zero_last_layer=residual
@@ -113,7 +132,7 @@ def _specialist(ckpt: Path, meta: dict[str, Any]) -> Specialist:
             route=cast(Literal["planned", "oracle", "straight"], str(config.get("route", "planned"))),
         )
     base = load_base_policy(meta["base"])
-    actor = residual_actor(base, spec.residual, depth_pool=spec.depth_pool)
+    actor = residual_actor(base, spec.residual, depth_pool=spec.depth_pool, shared=spec.shared)
     load_weights(ckpt, actor, prefix="actor.")
     return Specialist(base.eval(), actor.eval(), spec, from_dict(CameraCfg, meta["camera"]))
 

@@ -153,6 +153,11 @@ def build_step(policy_dir: str | Path, embodiment: str | Path | None) -> tuple[B
     emb: Embodiment | None = get_embodiment(embodiment) if embodiment is not None else None
     if loaded.specialist is not None:
         spec = loaded.specialist
+        if spec.cfg.shared:
+            raise ConfigError(
+                f"{policy_dir}: this residual policy is shared by {len(spec.cfg.bodies)} bodies and reads "
+                "a body embedding the ONNX step has no input for: export a generalist distilled from it"
+            )
         if emb is not None and emb.name != spec.cfg.embodiment:
             raise ConfigError(
                 f"{policy_dir}: this specialist was trained for '{spec.cfg.embodiment}', not '{emb.name}'"

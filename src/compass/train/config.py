@@ -109,10 +109,43 @@ class ResidualPPOCfg:
     adds the authors' per-step distance cost to the simulator's terms (see ``_rl_rewards``); e.g.
     ``--set 'reward_weights={progress: 10, goal_reached: 200, collision: -100, fall: -100, proximity: -1}'``."""
     seed: int = 0
+    bodies: tuple[str, ...] = ()
+    """Empty: a specialist for ``embodiment``. Robot names or YAML paths: one residual policy
+    shared by these bodies (``embodiment`` is then unused), its actor and critic also fed each
+    row's physical embedding (``compass.models.generalist.physical_embedding``); the batch is a
+    ``compass.sim.mix.BodyMix`` that gives each body ``num_envs / len(bodies)`` envs and
+    ``pool_size / len(bodies)`` scene instances."""
 
     def __post_init__(self) -> None:
         if self.depth_actor_pool < 0:
             raise ValueError(f"depth_actor_pool must be >= 0 (0: off), got {self.depth_actor_pool}")
+        if self.bodies:
+            k = len(self.bodies)
+            if self.num_envs % k or self.pool_size < k:
+                raise ValueError(
+                    f"bodies: num_envs ({self.num_envs}) must be a multiple of the {k} bodies "
+                    f"and pool_size ({self.pool_size}) at least {k}"
+                )
+            if self.replanned_route or self.depth_actor_pool:
+                raise ValueError(
+                    "bodies: a policy shared by several bodies takes neither replanned_route nor depth_actor_pool"
+                )
+
+    @property
+    def shared(self) -> bool:
+        """Whether this run is one residual policy shared by several bodies (``bodies``)."""
+        return bool(self.bodies)
+
+    def shared_by(self, bodies: tuple[str, ...]) -> ResidualPPOCfg:
+        """A copy for one policy shared by ``bodies``.
+
+        Its batch is cut to a multiple of their number, with at least one env and one scene
+        instance each.
+        """
+        k = len(bodies)
+        return replace(
+            self, bodies=bodies, num_envs=k * max(1, self.num_envs // k), pool_size=max(k, self.pool_size)
+        )
 
     def sim_cfg(self, camera: CameraCfg) -> SimCfg:
         """The simulator config of this run."""

@@ -7,25 +7,32 @@ and applies ``a_base + a_res`` to the simulator. With ``residual=False`` it appl
 ``a_res`` alone (RL from scratch on the same latent state). With ``replanned=True`` the base
 sees the route of a planner that replans on what the camera has seen (the teacher's, as
 Nav2's planner with an obstacle layer would give on a robot) instead of the simulator's.
+With ``bodies`` the batch mixes several robots (``compass.sim.mix.BodyMix``) and every
+observation also holds each row's physical embedding (group ``embedding``), so one residual
+policy learns for all of them.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from compass.models.generalist import physical_embedding
 from compass.models.world_model import BaseNavigator, WorldState
 from compass.policies.compose import actor_input, compose
+from compass.sim.embodiments import Embodiment
 from compass.sim.env import NavVecEnv
+from compass.sim.mix import BodyMix
 from compass.sim.simcfg import SimCfg
 from compass.teacher.controller import Teacher
 
 
 class ResidualNavEnv(VecEnv):
-    """rsl_rl view of ``NavVecEnv`` + frozen base; observation groups ``policy`` (+ ``depth_scan``, ``depth``)."""
+    """rsl_rl view of ``NavVecEnv`` + frozen base; observation groups ``policy`` (+ ``depth_scan``, ``depth``, ``embedding``)."""
 
     def __init__(
         self,
@@ -35,8 +42,15 @@ class ResidualNavEnv(VecEnv):
         depth: bool = False,
         replanned: bool = False,
         depth_pool: int = 0,
+        bodies: Sequence[Embodiment] = (),
     ):
-        self.sim = NavVecEnv(cfg)
+        self.sim: NavVecEnv | BodyMix = BodyMix(cfg, bodies) if bodies else NavVecEnv(cfg)
+        self.embedding: torch.Tensor | None = None
+        """With ``bodies``: (N, 16) each row's physical embedding (the ``embedding`` group)."""
+        if isinstance(self.sim, BodyMix):
+            self.embedding = torch.stack([physical_embedding(b) for b in bodies])[self.sim.body_index]
+            if replanned:
+                raise ValueError("replanned routes need one robot per batch (the teacher plans for one body)")
         self.base = base.eval()
         for p in self.base.parameters():
             p.requires_grad_(False)
@@ -51,7 +65,7 @@ class ResidualNavEnv(VecEnv):
         self.device = "cpu"
         self.state: WorldState = base.initial_state(self.num_envs)
         obs, _ = self.sim.reset()
-        self.replanner = Teacher(self.sim) if replanned else None
+        self.replanner = Teacher(self.sim) if replanned and isinstance(self.sim, NavVecEnv) else None
         """With ``replanned``: the planner whose route the base sees (``Teacher.with_planned_route``)."""
         self._advance_base(obs)
 
@@ -74,9 +88,9 @@ class ResidualNavEnv(VecEnv):
         """Current observation groups.
 
         ``policy`` = p_hat (N, P + 2), ``depth_scan`` for a depth-seeing actor, ``depth`` (the
-        full image) for the depth critic.
+        full image) for the depth critic, ``embedding`` (N, 16) with several bodies.
         """
-        groups = actor_input(self.policy_state, self._obs, self.depth_pool)
+        groups = actor_input(self.policy_state, self._obs, self.depth_pool, self.embedding)
         if self.depth:
             groups["depth"] = self._obs["depth"]
         return groups

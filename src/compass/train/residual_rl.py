@@ -25,9 +25,10 @@ from compass import threads
 from compass.config import save_yaml, to_dict
 from compass.models.residual import DepthCritic, ResidualActor
 from compass.models.world_model import BaseNavigator
-from compass.policies.loading import SpecialistSpec, load_base_policy, residual_actor
+from compass.policies.loading import SHARED, SpecialistSpec, load_base_policy, residual_actor
 from compass.policies.runs import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
 from compass.progress import progress_bar
+from compass.sim.embodiments import get_embodiment
 from compass.sim.simcfg import CameraCfg
 from compass.train.config import ResidualPPOCfg
 from compass.train.distributed import Rank, check_in_sync
@@ -46,16 +47,21 @@ class ActorCritic(nn.Module):
 def build_models(
     env: ResidualNavEnv, base: BaseNavigator, cfg: ResidualPPOCfg
 ) -> tuple[ResidualActor, nn.Module]:
-    """Residual actor (copy of the base command head) and MLP or depth critic."""
+    """Residual actor (copy of the base command head) and MLP or depth critic.
+
+    Both also read the body embedding when the policy is shared by several bodies.
+    """
     from rsl_rl.models import MLPModel
 
     obs = env.get_observations()
-    groups = {"critic": ["policy", "depth"] if cfg.depth_critic else ["policy"]}
+    shared = ["embedding"] if cfg.shared else []
+    groups = {"critic": ["policy", "depth", *shared] if cfg.depth_critic else ["policy", *shared]}
     actor = residual_actor(
         base,
         cfg.residual,
         cfg.init_std if cfg.residual else cfg.scratch_init_std,
         depth_pool=cfg.depth_actor_pool,
+        shared=cfg.shared,
     )
     critic: nn.Module
     if cfg.depth_critic:
@@ -127,6 +133,7 @@ def train_residual(
         depth=cfg.depth_critic,
         replanned=cfg.replanned_route,
         depth_pool=cfg.depth_actor_pool,
+        bodies=[get_embodiment(b) for b in cfg.bodies],
     )
     if rank.main:
         out_dir.mkdir(parents=True, exist_ok=True)  # only once the base and the robot loaded
@@ -135,7 +142,15 @@ def train_residual(
     holder = ActorCritic(actor, critic)
     meta = {
         "kind": "residual",
-        "spec": to_dict(SpecialistSpec(cfg.embodiment, cfg.residual, cfg.route, cfg.depth_actor_pool)),
+        "spec": to_dict(
+            SpecialistSpec(
+                SHARED if cfg.shared else cfg.embodiment,
+                cfg.residual,
+                cfg.route,
+                cfg.depth_actor_pool,
+                tuple(str(b) for b in cfg.bodies),
+            )
+        ),
         "config": to_dict(cfg),
         "base": str(base_ckpt.resolve()),
         "camera": to_dict(camera),
@@ -160,7 +175,7 @@ def train_residual(
         show=show_progress and rank.main,
         initial=start,
         total=cfg.iterations,
-        desc=f"rl {cfg.embodiment}",
+        desc=f"rl {f'shared by {len(cfg.bodies)} bodies' if cfg.shared else cfg.embodiment}",
     )
     history: list[dict[str, float]] = []
     for it in bar:
