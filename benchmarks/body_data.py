@@ -5,9 +5,10 @@ specialist, or the residual policy shared by all bodies) recorded for distillati
 each body and each root: episodes, success rate, fall rate and mean episode length (steps),
 and per root the mean over bodies, with the paired difference of the last root against the
 first (same bodies, same recorded tasks: the recording seeds do not depend on the driver).
-Prints one JSON object:
+Prints one JSON object; ``--plot PNG`` also draws each body's success rate, one bar per root:
 
-    python benchmarks/body_data.py specialists=runs/zsn/standard shared=runs/zss/standard
+    python benchmarks/body_data.py specialists=runs/zsn/standard shared=runs/zss/standard \
+        --plot docs/img/body_data.png
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ def body_stats(path: Path) -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("roots", nargs="+", help="NAME=ROOT, a run folder with zero_shot/data/")
+    parser.add_argument("--plot", type=Path, default=None, help="also draw the success rates here (.png)")
     args = parser.parse_args()
     roots = dict(spec.split("=", 1) for spec in args.roots)
     per_root = {}
@@ -68,7 +70,40 @@ def main() -> None:
             "better": sum(d > 0 for d in diffs),
             "worse": sum(d < 0 for d in diffs),
         }
+    if args.plot is not None:
+        _plot(args.plot, per_root)
     print(json.dumps(out, indent=1))
+
+
+def _plot(path: Path, per_root: dict[str, dict[str, dict[str, float]]]) -> None:
+    """One group of bars per body (the first root's bodies), one bar per root, and each root's mean."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from compass.files import save_figure
+
+    bodies = list(next(iter(per_root.values())))
+    width = 0.8 / len(per_root)
+    fig, ax = plt.subplots(figsize=(9.0, 3.6))
+    for i, (name, stats) in enumerate(per_root.items()):
+        xs = [j + (i - (len(per_root) - 1) / 2) * width for j in range(len(bodies))]
+        srs = [stats[b]["sr"] if b in stats else float("nan") for b in bodies]
+        bars = ax.bar(
+            xs, srs, width, label=f"{name} (mean {statistics.fmean(s['sr'] for s in stats.values()):.3f})"
+        )
+        ax.axhline(
+            statistics.fmean(s["sr"] for s in stats.values()), color=bars.patches[0].get_facecolor(), lw=0.8
+        )
+    ax.set_xticks(range(len(bodies)), bodies, rotation=60, ha="right", fontsize=7)
+    ax.set_ylabel("success rate of the recorded episodes")
+    ax.set_ylim(0, 1)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

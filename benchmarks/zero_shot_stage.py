@@ -9,10 +9,10 @@ hard-linked, with the outputs to redo removed (README, Stage 3, "Embedding noise
 ``--rl-pool-size``: the scene instances the bodies' PPO trains on, to resume bodies on the
 pool they started on.
 
-    python benchmarks/zero_shot_stage.py --root runs/zsn/standard --embedding-noise 0.05
-    python benchmarks/zero_shot_stage.py --root runs/zsb/standard --embedding-noise 0.05 \
+    python benchmarks/zero_shot_stage.py --root runs/zsn/standard --embedding-noise 0.05 --body-policy specialists
+    python benchmarks/zero_shot_stage.py --root runs/zsb/standard --embedding-noise 0.05 --body-policy specialists \
         --iterations 60 --bodies 16 --rl-pool-size 16
-    python benchmarks/zero_shot_stage.py --root runs/zss/standard --body-policy shared --bodies 16
+    python benchmarks/zero_shot_stage.py --root runs/zss/standard --body-policy shared
 """
 
 from __future__ import annotations

@@ -48,14 +48,19 @@ class ZeroShotCfg:
     and batches; README, "Zero-shot"). Folder names do not carry it: give a run with another
     value its own ``--root``."""
 
-    body_policy: str = "specialists"
-    """What drives the random bodies for their datasets: ``specialists``, one residual
-    specialist per body (``iterations`` each), or ``shared``, one residual policy trained
-    across all the bodies with their physical embedding as input (``ResidualPPOCfg.bodies``;
-    ``shared_iterations`` in all), recorded on each body. A root keeps the one it was run with."""
+    body_policy: str = "shared"
+    """What drives the random bodies for their datasets: ``shared``, one residual policy
+    trained across all the bodies with their physical embedding as input
+    (``ResidualPPOCfg.bodies``; ``shared_iterations`` in all), recorded on each body; or
+    ``specialists``, one residual specialist per body (``iterations`` each). A root keeps the
+    one it was run with. Shared is the default since the 2026-12-18 session (README, Stage 3,
+    "One residual policy shared by the bodies"): on the same 16 bodies its recorded episodes
+    succeed as often (69.8 against 69.0 %) on half the env steps, and the H1 generalist
+    distilled from them gained 6.5 points (3-seed mean, G1 lost 4.2, the mean +1.1)."""
     shared_iterations: int = 240
     """PPO iterations of the ``shared`` policy. At standard (64 envs, 16 bodies: 4 envs each) 240
-    is half the env steps of 16 specialists of 30 iterations."""
+    is half the env steps of 16 specialists of 30 iterations, in about the same wall time
+    (one process instead of two)."""
 
     def __post_init__(self) -> None:
         if self.body_policy not in BODY_POLICIES:
@@ -139,7 +144,9 @@ PRESETS: dict[str, PipelineCfg] = {
         record_specialists=SpecialistRecordCfg(episodes=4, num_envs=4, pool_size=2),
         distill=DistillCfg(steps=50, batch_size=64),
         distill_ablations=("mse",),  # its 40-step base never reaches a goal: no data for "good"
-        zero_shot_cfg=ZeroShotCfg(bodies=(0, 1), iterations=1, trials=2, scenes=("office",), seeds=(0, 1)),
+        zero_shot_cfg=ZeroShotCfg(
+            bodies=(0, 1), iterations=1, shared_iterations=2, trials=2, scenes=("office",), seeds=(0, 1)
+        ),
     ),
     "standard": PipelineCfg(
         name="standard",

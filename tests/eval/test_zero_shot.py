@@ -98,3 +98,24 @@ def test_the_goals_are_judged_on_the_mean_over_distillation_seeds(tmp_path):
     records = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
     mean = next(x for x in records if x["model"] == "generalist-physical-seed-mean")
     assert mean["seeds"] == pytest.approx([0.3, 0.7, 0.8]) and mean["mean_sr"] == pytest.approx(0.6)
+
+
+def test_the_shared_residual_policy_gets_its_own_rows_beside_base_and_specialist(tmp_path):
+    """A row with a ``shared`` result: its mean SR and its difference from the base; none: no such table."""
+    r = lambda name, a, b: _result(tmp_path / f"{name}.json", [a, b])  # noqa: E731
+    row = ZeroShotRow(
+        "h1",
+        base=r("base", 0.4, 0.6),
+        specialist=r("spec", 0.8, 0.8),
+        generalists={("physical", 4): r("g4", 0.7, 0.7), ("onehot", 4): r("o4", 0.6, 0.6)},
+        shared=r("shared", 0.6, 0.7),
+    )
+    table = write_zero_shot_report(tmp_path / "out", SCENES, 100, [4], [row]).read_text()
+    assert "| h1 | 50.0 ± 3.5 | 80.0 ± 2.8 | 65.0 ± 3.4 | +15.0 |" in table
+    records = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
+    shared = next(x for x in records if x["model"] == "shared")
+    assert shared["robot"] == "h1" and shared["bodies"] is None and shared["mean_sr"] == pytest.approx(0.65)
+    plain = write_zero_shot_report(
+        tmp_path / "out2", SCENES, 100, [4], [ZeroShotRow("h1", row.base, row.specialist, row.generalists)]
+    )
+    assert "shared residual" not in plain.read_text()

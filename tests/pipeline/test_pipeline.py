@@ -16,6 +16,7 @@ import shutil
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import h5py
 import pytest
 
 import compass.pipeline.stages as stages
@@ -321,14 +322,22 @@ def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_cop
     bodies = sorted((z / "bodies").glob("*.yaml"))
     assert len(bodies) == max(zs.bodies)
     shipped = [get_embodiment(n) for n in ("carter", "h1", "g1", "spot", "digit")]
-    for path in bodies:  # no near twin of a shipped robot; each trained on its own body
+    for path in bodies:  # no near twin of a shipped robot
         body = load_embodiment(path)
         assert min(body_distance(body, e) for e in shipped) >= zs.min_distance
-        meta = read_meta(latest_checkpoint(z / "rl" / path.stem))
-        assert meta["config"]["embodiment"] == str(path.resolve()) and meta["step"] == zs.iterations
+    # the default body policy: one residual policy across the bodies, recorded on each
+    assert zs.body_policy == "shared" and sorted(p.name for p in (z / "rl").iterdir()) == ["shared"]
+    meta = read_meta(latest_checkpoint(z / "rl" / "shared"))
+    body_paths = [str(p.resolve()) for p in bodies]
+    assert meta["spec"]["bodies"] == body_paths and meta["spec"]["embodiment"] == "shared"
+    assert meta["step"] == zs.shared_iterations
+    for body in body_paths:
+        with h5py.File(z / "data" / f"{Path(body).stem}.h5") as f:
+            assert f.attrs["embodiment"] == body and f.attrs["specialist"] == str(
+                (z / "rl" / "shared").resolve()
+            )
     trained = {p.name: read_meta(latest_checkpoint(p))["trained"] for p in sorted((z / "gen").iterdir())}
     n = max(zs.bodies)
-    body_paths = [str(p.resolve()) for p in bodies]
     for kind in ("physical", "onehot"):
         assert trained[f"h1_n{n}_{kind}"] == body_paths  # h1's data left out, the bodies' in
         assert trained[f"digit_n{n}_{kind}"] == ["h1", *body_paths]
@@ -346,42 +355,42 @@ def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_cop
         report = json.loads((z / "results" / f"{model}_{robot}.json").read_text())
         assert report["embodiment"] == robot and [r["scene"] for r in report["results"]] == list(zs.scenes)
         assert all(r["trials"] == zs.trials for r in report["results"])
+    for robot in ("h1", "digit"):  # the shared policy itself, on each robot it never saw
+        report = json.loads((z / "results" / f"shared_{robot}.json").read_text())
+        assert report["embodiment"] == robot and [r["scene"] for r in report["results"]] == list(zs.scenes)
     table = (z / "table.md").read_text()
     assert "| h1 | " in table and "| digit | " in table and (z / "curve.png").stat().st_size > 0
+    assert "shared residual" in table
     assert zero_shot_done(replace(CFG, zero_shot=True), root)  # a rerun skips the stage
+    (z / "results" / "shared_digit.json").unlink()
+    assert not zero_shot_done(replace(CFG, zero_shot=True), root)  # the shared policy's cells count
     (z / "table.md").unlink()
     assert not zero_shot_done(replace(CFG, zero_shot=True), root)
 
 
-def test_the_zero_shot_stage_can_drive_its_bodies_with_one_shared_residual_policy(run_copy):
-    """``body_policy="shared"``: one residual policy across the bodies (no per-body specialist),
-    recorded on each body; the root then refuses the other body policy."""
-    import h5py
-
+def test_the_zero_shot_stage_can_drive_its_bodies_with_a_specialist_each(run_copy):
+    """``body_policy="specialists"``: a residual specialist per body, each trained on its own YAML
+    and recording its own body; the root then refuses the other body policy."""
     from compass.config import ConfigError
     from compass.jobs import Workers
     from compass.pipeline.zero_shot import run_zero_shot, zero_shot_done
 
     root = run_copy / "quick"
-    zs = replace(CFG.zero_shot_cfg, body_policy="shared", shared_iterations=2)
+    zs = replace(CFG.zero_shot_cfg, body_policy="specialists")
     cfg = replace(CFG, zero_shot=True, zero_shot_cfg=zs)
     run_zero_shot(cfg, root, Workers())
     z = root / "zero_shot"
-    bodies = [str(p.resolve()) for p in sorted((z / "bodies").glob("*.yaml"))]
-    assert sorted(p.name for p in (z / "rl").iterdir()) == ["shared"]
-    meta = read_meta(latest_checkpoint(z / "rl" / "shared"))
-    assert meta["spec"]["bodies"] == bodies and meta["spec"]["embodiment"] == "shared" and meta["step"] == 2
-    for body in bodies:
-        with h5py.File(z / "data" / f"{Path(body).stem}.h5") as f:
-            assert f.attrs["embodiment"] == body and f.attrs["specialist"] == str(
-                (z / "rl" / "shared").resolve()
-            )
-    for robot in ("h1", "digit"):  # the shared policy itself, on each robot it never saw
-        report = json.loads((z / "results" / f"shared_{robot}.json").read_text())
-        assert report["embodiment"] == robot and [r["scene"] for r in report["results"]] == list(zs.scenes)
-    assert "| h1 | " in (table := (z / "table.md").read_text()) and "shared residual" in table
+    bodies = sorted((z / "bodies").glob("*.yaml"))
+    assert sorted(p.name for p in (z / "rl").iterdir()) == [p.stem for p in bodies]
+    for path in bodies:
+        meta = read_meta(latest_checkpoint(z / "rl" / path.stem))
+        assert meta["config"]["embodiment"] == str(path.resolve()) and meta["step"] == zs.iterations
+        with h5py.File(z / "data" / f"{path.stem}.h5") as f:
+            assert f.attrs["embodiment"] == str(path.resolve())
+    assert not (z / "results" / "shared_h1.json").exists()
     assert zero_shot_done(cfg, root)
-    (z / "results" / "shared_digit.json").unlink()
-    assert not zero_shot_done(cfg, root)  # its cells count
-    with pytest.raises(ConfigError, match="body_policy 'shared'"):
+    with pytest.raises(ConfigError, match="body_policy 'specialists'"):
+        run_zero_shot(replace(CFG, zero_shot=True), root, Workers())
+    (z / "body_policy.txt").unlink()  # a root from before the choice: its specialists say which
+    with pytest.raises(ConfigError, match="body_policy 'specialists'"):
         run_zero_shot(replace(CFG, zero_shot=True), root, Workers())

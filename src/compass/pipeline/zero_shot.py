@@ -1,9 +1,10 @@
 """The zero-shot stage (``compass pipeline --zero-shot``): generalists on robots they never saw.
 
 Random bodies (``compass.sim.bodies``, none within ``ZeroShotCfg.min_distance`` of a shipped
-robot) each get a residual specialist on the frozen base (or, with ``ZeroShotCfg.body_policy``
-``shared``, one residual policy is trained across them all, ``rl/shared``) and a recorded
-dataset. Then, for
+robot) are driven by one residual policy trained across them all on the frozen base
+(``ZeroShotCfg.body_policy`` ``shared``, the default: ``rl/shared``, also evaluated itself on
+each left-out robot) or by a residual specialist each (``specialists``: ``rl/<body>``), and
+each gets a recorded dataset. Then, for
 each robot of ``PipelineCfg.rl_embodiments`` and for digit, and for each body count ``n`` of
 ``ZeroShotCfg.bodies``, a generalist of each embedding is distilled from the shipped
 specialists' datasets without that robot's plus the first ``n`` bodies' datasets, and
@@ -11,7 +12,8 @@ evaluated on the robot it never saw; on the largest count, once per distillation
 ``ZeroShotCfg.seeds``. ``zero_shot/table.md`` sets each beside the robot's
 base and own specialist (the main stages' result files); ``zero_shot/curve.png`` plots
 zero-shot SR against ``n``. Outputs under ``<root>/zero_shot``: ``bodies/*.yaml``,
-``rl/<body>``, ``data/<body>.h5``, ``gen/<robot>_n<n>_<embedding>[_s<seed>]``, ``results/``.
+``rl/shared`` (or ``rl/<body>``), ``data/<body>.h5``, ``gen/<robot>_n<n>_<embedding>[_s<seed>]``,
+``results/``, ``body_policy.txt``.
 """
 
 from __future__ import annotations
@@ -171,9 +173,16 @@ def shared_rl_cfg(cfg: PipelineCfg, bodies: list[Path]) -> ResidualPPOCfg:
 
 
 def _check_body_policy(z: Path, policy: str) -> None:
-    """Record the root's body policy, or refuse a run with another one (its data would mix in)."""
+    """Record the root's body policy, or refuse a run with another one (its data would mix in).
+
+    A root from before the choice existed has no record: it drove its bodies with specialists
+    if it has their run folders.
+    """
     mark = z / "body_policy.txt"
-    if mark.is_file() and (was := mark.read_text().strip()) != policy:
+    was = mark.read_text().strip() if mark.is_file() else None
+    if was is None and (z / "rl").is_dir() and any(p.name != "shared" for p in (z / "rl").iterdir()):
+        was = "specialists"
+    if was is not None and was != policy:
         raise ConfigError(
             f"{z}: this zero-shot stage was run with body_policy '{was}', not '{policy}': "
             "give the other its own --root (or remove the folder)"
