@@ -67,7 +67,10 @@ def main() -> None:
         parser.error(str(e))
     rl = base.rl if args.rl_pool_size is None else replace(base.rl, pool_size=args.rl_pool_size)
     cfg = replace(base, zero_shot=True, rl=rl, zero_shot_cfg=zs)
-    run_zero_shot(cfg, args.root, resolve(Workers(args.workers)))
+    try:
+        run_zero_shot(cfg, args.root, resolve(Workers(args.workers)))
+    except ConfigError as e:  # e.g. a root run with another body policy: one line, no traceback
+        raise SystemExit(f"zero_shot_stage.py: error: {e}") from None
 
 
 if __name__ == "__main__":
