@@ -97,9 +97,11 @@ def main() -> None:
         "straight-end-cue": lambda env: RouteSwap(mean(env), end_cue),
     }
     if spec is not None:
-        makers["sampled"] = lambda env: SpecialistPolicy(spec, env.num_envs, sampled=True)
+        makers["sampled"] = lambda env: SpecialistPolicy(
+            spec, env.num_envs, sampled=True, embodiment=env.embodiment
+        )
         makers["replanned"] = lambda env: RouteSwap(
-            SpecialistPolicy(spec, env.num_envs), Teacher(env).with_planned_route
+            SpecialistPolicy(spec, env.num_envs, embodiment=env.embodiment), Teacher(env).with_planned_route
         )
     for mode in args.modes.split(","):
         if mode not in makers:

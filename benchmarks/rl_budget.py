@@ -115,6 +115,10 @@ def main() -> None:
         parser.error("--iterations: counts must be >= 1")
     if not (args.src / "config.yaml").is_file():
         parser.error(f"--from {args.src}: not a specialist's run folder (no config.yaml)")
+    if yaml.safe_load((args.src / "config.yaml").read_text())["residual_ppo"].get("bodies"):
+        parser.error(
+            f"--from {args.src}: a policy shared by several bodies; this script resumes one robot's specialist"
+        )
     if not args.out.exists():
         shutil.copytree(args.src, args.out)
     cfg = yaml.safe_load((args.out / "config.yaml").read_text())["residual_ppo"]

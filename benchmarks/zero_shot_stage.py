@@ -39,7 +39,11 @@ def main() -> None:
     parser.add_argument("--embedding-noise", type=float, help="ZeroShotCfg.embedding_noise")
     parser.add_argument("--iterations", type=int, help="ZeroShotCfg.iterations: PPO iterations per body")
     parser.add_argument("--bodies", help="ZeroShotCfg.bodies: comma-separated body counts")
-    parser.add_argument("--rl-pool-size", type=int, help="the bodies' PPO scene instances")
+    parser.add_argument(
+        "--rl-pool-size",
+        type=int,
+        help="the bodies' PPO scene instances: each specialist's, or the shared policy's in all (split among the bodies)",
+    )
     parser.add_argument(
         "--body-policy",
         choices=["specialists", "shared"],

@@ -60,7 +60,8 @@ class ZeroShotCfg:
     shared_iterations: int = 240
     """PPO iterations of the ``shared`` policy. At standard (64 envs, 16 bodies: 4 envs each) 240
     is half the env steps of 16 specialists of 30 iterations, in about the same wall time
-    (one process instead of two)."""
+    (one process instead of two). 480 recorded 3.8 points worse on the same bodies and lost
+    H1's gain (README, "Twice the shared policy's PPO")."""
 
     def __post_init__(self) -> None:
         if self.body_policy not in BODY_POLICIES:

@@ -1,4 +1,4 @@
-"""The zero-shot stage's distillation configs: what each left-out generalist is trained with."""
+"""The zero-shot stage's configs: what each left-out generalist is trained with, and which cells it evaluates."""
 
 from __future__ import annotations
 
@@ -28,3 +28,15 @@ def test_each_generalist_leaves_its_robot_out_and_only_physical_ones_get_embeddi
 def test_a_negative_embedding_noise_is_refused():
     with pytest.raises(ConfigError, match="embedding_noise"):
         ZeroShotCfg(embedding_noise=-0.1)
+
+
+def test_the_shared_policy_is_evaluated_only_when_there_are_bodies_to_train_it(tmp_path):
+    """``body_policy="shared"`` with body counts of 0 only: no shared policy, so no cells of it."""
+    from compass.pipeline.zero_shot import _cells, shared_folder
+
+    base = get_preset("quick")
+    for bodies, expected in (((0, 1), 1), ((0,), 0)):
+        zs = replace(base.zero_shot_cfg, body_policy="shared", bodies=bodies)
+        cfg = replace(base, zero_shot=True, zero_shot_cfg=zs)
+        shared = [c for c in _cells(cfg, tmp_path) if c.policy_dir == shared_folder(tmp_path)]
+        assert len(shared) == expected * len({*cfg.rl_embodiments, "digit"}), bodies

@@ -63,6 +63,19 @@ def test_finished_episodes_name_their_rows_in_the_whole_batch(open_scene):
     assert mix.step_count.tolist() == [0, 0, 0, 0]
 
 
+def test_only_the_bodies_whose_episodes_end_report_them(open_scene):
+    """Body 1's two envs end, body 0's do not: ``env_ids`` 2 and 3, two final poses, the rest running."""
+    mix = BodyMix(_cfg(open_scene), [get_embodiment("carter"), get_embodiment("h1")])
+    mix.reset()
+    second = mix.envs[1]
+    second.step_count[:] = second.cfg.episode_length - 1
+    _, _, _, trunc, infos = mix.step(torch.zeros(4, 3))
+    assert trunc.tolist() == [False, False, True, True]
+    assert infos["episode"]["env_ids"].tolist() == [2, 3]
+    assert infos["final_pose"].shape == (2, 3) and infos["final_obs"]["rgb"].shape[0] == 2
+    assert mix.step_count.tolist() == [1, 1, 0, 0]
+
+
 def test_a_mix_refuses_batches_it_cannot_split(open_scene):
     bodies = [get_embodiment("carter"), get_embodiment("h1"), get_embodiment("g1")]
     with pytest.raises(ConfigError, match="multiple of the 3 bodies"):

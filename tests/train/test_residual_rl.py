@@ -16,7 +16,7 @@ from compass.eval.evaluate import PolicyView, sensors_of
 from compass.models.generalist import physical_embedding
 from compass.models.residual import depth_scan_size
 from compass.policies.closed_loop import SpecialistPolicy
-from compass.policies.loading import load_base_policy, load_specialist
+from compass.policies.loading import load, load_base_policy, load_specialist
 from compass.policies.runs import latest_checkpoint, read_meta
 from compass.policies.steps import build_step
 from compass.presets import get_preset
@@ -137,6 +137,13 @@ def test_one_residual_policy_shared_by_several_bodies_reads_each_rows_embedding(
         assert f.attrs["embodiment"] == str(body) and f["p_hat"].shape[0] > 0
     with pytest.raises(ConfigError, match="shared by 2 bodies"):
         build_step(out, "h1")
+    assert load(out).name == "shared"
+    with pytest.raises(ConfigError, match="differ in robots"):  # resuming it as one robot's specialist
+        train_residual(
+            tiny_base_run, out, dataclasses.replace(cfg, bodies=(), iterations=2), show_progress=False
+        )
+    with pytest.raises(ConfigError, match="differ in robots"):  # or on other bodies
+        train_residual(tiny_base_run, out, cfg.shared_by(("h1", "spot")), show_progress=False)
     with pytest.raises(ValueError, match="multiple of the 2 bodies"):
         ResidualPPOCfg(num_envs=5, pool_size=2, bodies=bodies)
 

@@ -285,9 +285,9 @@ def cmd_distill(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     """``compass eval``: closed-loop SR / WTT per scene family, JSON result file."""
     from compass.eval.evaluate import evaluate, format_table
-    from compass.policies.closed_loop import policy_camera, policy_factory
+    from compass.policies.closed_loop import policy_setup
 
-    name, factory = policy_factory(args.policy)
+    name, factory, camera = policy_setup(args.policy)
     scenes = [s for s in args.scenes.split(",") if s]
     out = Path(args.out) if args.out else None
     report = evaluate(
@@ -301,7 +301,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         seed=args.seed,
         route=args.route,
         map_mismatch=args.map_mismatch,
-        camera=policy_camera(args.policy),  # the image size its models were trained on
+        camera=camera,  # the one its models were trained with
     )
     print(format_table(report))
     if out is not None:

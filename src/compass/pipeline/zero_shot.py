@@ -34,8 +34,9 @@ from compass.policies.runs import latest_checkpoint
 from compass.presets import PipelineCfg, ZeroShotCfg
 from compass.sim.bodies import sample_bodies, save_body
 from compass.sim.embodiments import Embodiment, builtin_embodiments, get_embodiment
+from compass.sim.simcfg import SHARED_EMBODIMENT
 from compass.train.config import DistillCfg, ResidualPPOCfg
-from compass.train.residual_rl import train_residual
+from compass.train.residual_rl import check_resumable, train_residual
 
 SHIPPED = tuple(builtin_embodiments())
 """The shipped robots: no random body is drawn near any of them."""
@@ -132,16 +133,26 @@ def _scenes(cfg: PipelineCfg) -> tuple[str, ...]:
     return cfg.zero_shot_cfg.scenes or tuple(cfg.eval.scenes)
 
 
+def shared_folder(root: Path) -> Path:
+    """The run folder of the residual policy shared by the bodies (``body_policy`` ``shared``)."""
+    return _dir(root) / "rl" / SHARED_EMBODIMENT
+
+
 def shared_result(root: Path, robot: str) -> Path:
-    """The result file of the residual policy shared by the bodies (``rl/shared``), driving ``robot``."""
-    return result_file(_dir(root) / "results", "shared", robot)
+    """The result file of the residual policy shared by the bodies, driving ``robot``."""
+    return result_file(_dir(root) / "results", SHARED_EMBODIMENT, robot)
+
+
+def _has_shared(cfg: PipelineCfg) -> bool:
+    """Whether the stage trains a policy shared by its bodies (there are bodies, and that policy)."""
+    return cfg.zero_shot_cfg.body_policy == "shared" and max(cfg.zero_shot_cfg.bodies) > 0
 
 
 def _cells(cfg: PipelineCfg, root: Path) -> list[Cell]:
     scenes, trials = _scenes(cfg), cfg.zero_shot_cfg.trials
     cells = [Cell(g.folder(root), g.robot, g.result(root), scenes, trials=trials) for g in generalists(cfg)]
-    if cfg.zero_shot_cfg.body_policy == "shared":
-        shared = _dir(root) / "rl" / "shared"
+    if _has_shared(cfg):
+        shared = shared_folder(root)
         cells += [
             Cell(shared, r, shared_result(root, r), scenes, trials=trials) for r in left_out_robots(cfg)
         ]
@@ -180,7 +191,7 @@ def _check_body_policy(z: Path, policy: str) -> None:
     """
     mark = z / "body_policy.txt"
     was = mark.read_text().strip() if mark.is_file() else None
-    if was is None and (z / "rl").is_dir() and any(p.name != "shared" for p in (z / "rl").iterdir()):
+    if was is None and (z / "rl").is_dir() and any(p.name != SHARED_EMBODIMENT for p in (z / "rl").iterdir()):
         was = "specialists"
     if was is not None and was != policy:
         raise ConfigError(
@@ -199,7 +210,8 @@ def _body_data_jobs(
     episodes = cfg.record_specialists.episodes
     todo = [b for b in bodies if not recorded(z / "data" / f"{b.stem}.h5", episodes)]
     if zs.body_policy == "shared":
-        rl, folder = shared_rl_cfg(cfg, bodies), z / "rl" / "shared"
+        rl, folder = shared_rl_cfg(cfg, bodies), shared_folder(root)
+        check_resumable(folder, rl)  # trained on other bodies: refused, not recorded on these
         if todo and not trained_to(folder, rl.iterations):  # one job: in this process, on all its threads
             run_jobs(
                 [Job("rl shared", train_residual, (root / "il", folder, rl))], Workers(), stage="zero_shot rl"
@@ -282,7 +294,7 @@ def _write_report(cfg: PipelineCfg, root: Path) -> Path:
                 kind: [g.result(root) for g in todo if g.robot == robot and g.n == top and g.kind == kind]
                 for kind in EMBEDDINGS
             },
-            shared=shared_result(root, robot) if cfg.zero_shot_cfg.body_policy == "shared" else None,
+            shared=shared_result(root, robot) if _has_shared(cfg) else None,
         )
         for robot in left_out_robots(cfg)
     ]

@@ -187,18 +187,24 @@ class TeacherPolicy:
 
 def policy_factory(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy]]:
     """``teacher`` or any trained run folder -> (name, factory of a policy for an env batch)."""
+    name, factory, _ = policy_setup(spec)
+    return name, factory
+
+
+def policy_setup(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy], CameraCfg | None]:
+    """``policy_factory`` and the camera the run's models were trained with.
+
+    A specialist's camera as it recorded it, otherwise its base's image size; None for
+    ``teacher`` (any camera).
+    """
     if spec == "teacher":
-        return "teacher", TeacherPolicy
+        return "teacher", TeacherPolicy, None
     loaded = load(spec, hint="a run folder, or 'teacher'")
-    return loaded.name, loaded_factory(loaded)
-
-
-def policy_camera(spec: str) -> CameraCfg | None:
-    """The camera a run folder's models were trained with (None for ``teacher``: any camera)."""
-    if spec == "teacher":
-        return None
-    cfg = load(spec, hint="a run folder, or 'teacher'").base.cfg
-    return CameraCfg(cfg.image_height, cfg.image_width)
+    if loaded.specialist is not None:
+        camera = loaded.specialist.camera
+    else:
+        camera = CameraCfg(loaded.base.cfg.image_height, loaded.base.cfg.image_width)
+    return loaded.name, loaded_factory(loaded), camera
 
 
 def loaded_factory(loaded: LoadedPolicy) -> Callable[[NavVecEnv], Policy]:

@@ -82,10 +82,6 @@ class SpecialistSpec:
         return bool(self.bodies)
 
 
-SHARED = "shared"
-"""``SpecialistSpec.embodiment`` of a residual policy shared by several bodies."""
-
-
 @dataclass
 class Specialist:
     """A loaded specialist: frozen base + residual actor (deterministic mean at eval)."""
@@ -208,7 +204,8 @@ class LoadedPolicy:
 
     kind: str
     name: str
-    """How reports call it: base, specialist, scratch, generalist-physical, generalist-onehot."""
+    """How reports call it: base, specialist, scratch, shared (a residual policy shared by several
+    bodies), generalist-physical, generalist-onehot."""
     base: BaseNavigator
     specialist: Specialist | None = None
     generalist: LoadedGeneralist | None = None
@@ -222,9 +219,8 @@ def load(run_dir: str | Path, hint: str = "a base, specialist or generalist run 
         return LoadedPolicy("base", "base", _base(ckpt, meta))
     if kind == "residual":
         spec = _specialist(ckpt, meta)
-        return LoadedPolicy(
-            "residual", "specialist" if spec.cfg.residual else "scratch", spec.base, specialist=spec
-        )
+        name = "shared" if spec.cfg.shared else "specialist" if spec.cfg.residual else "scratch"
+        return LoadedPolicy("residual", name, spec.base, specialist=spec)
     if kind == "generalist":
         gen = _generalist(ckpt, meta)
         name = f"generalist-{gen.cfg.embedding}"

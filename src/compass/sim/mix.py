@@ -28,7 +28,7 @@ import torch
 from compass.config import ConfigError
 from compass.sim.embodiments import Embodiment
 from compass.sim.env import NavVecEnv
-from compass.sim.simcfg import SimCfg
+from compass.sim.simcfg import SimCfg, body_split_error
 
 
 def _cat(parts: list[torch.Tensor]) -> torch.Tensor:
@@ -40,13 +40,8 @@ class BodyMix:
 
     def __init__(self, cfg: SimCfg, bodies: Sequence[Embodiment]):
         k = len(bodies)
-        if k == 0:
-            raise ConfigError("BodyMix: need at least one body")
-        if cfg.num_envs % k or cfg.pool_size < k:
-            raise ConfigError(
-                f"BodyMix: num_envs ({cfg.num_envs}) must be a multiple of the {k} bodies and "
-                f"pool_size ({cfg.pool_size}) at least {k} (each body gets its own envs and scenes)"
-            )
+        if (why := body_split_error(cfg.num_envs, cfg.pool_size, k)) is not None:
+            raise ConfigError(f"BodyMix: {why}")
         self.cfg = cfg
         self.bodies = list(bodies)
         self.per_body = cfg.num_envs // k

@@ -22,6 +22,25 @@ NEAR, FAR = 0.1, 20.0
 """Depth clipping range, metres."""
 
 
+SHARED_EMBODIMENT = "shared"
+"""The ``embodiment`` of a run whose one policy is shared by several bodies (``compass.sim.mix``)."""
+
+
+def body_split_error(num_envs: int, pool_size: int, bodies: int) -> str | None:
+    """Why ``num_envs`` envs and ``pool_size`` scenes cannot be split among ``bodies``; None if they can.
+
+    Each body gets its own share of both (``compass.sim.mix.BodyMix``).
+    """
+    if bodies < 1:
+        return "need at least one body"
+    if num_envs % bodies or pool_size < bodies:
+        return (
+            f"num_envs ({num_envs}) must be a multiple of the {bodies} bodies and pool_size "
+            f"({pool_size}) at least {bodies} (each body gets its own envs and scenes)"
+        )
+    return None
+
+
 @dataclass(frozen=True)
 class CameraCfg:
     """Image size and field of view (the paper's camera: 92.7 deg horizontal FOV)."""

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from compass.models.config import WorldModelCfg
-from compass.sim.simcfg import CameraCfg, SimCfg
+from compass.sim.simcfg import SHARED_EMBODIMENT, CameraCfg, SimCfg, body_split_error
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ class ResidualPPOCfg:
     seed: int = 0
     bodies: tuple[str, ...] = ()
     """Empty: a specialist for ``embodiment``. Robot names or YAML paths: one residual policy
-    shared by these bodies (``embodiment`` is then unused), its actor and critic also fed each
+    shared by these bodies (``shared_by`` sets ``embodiment`` to ``shared``), its actor and critic also fed each
     row's physical embedding (``compass.models.generalist.physical_embedding``); the batch is a
     ``compass.sim.mix.BodyMix`` that gives each body ``num_envs / len(bodies)`` envs and
     ``pool_size / len(bodies)`` scene instances."""
@@ -120,12 +120,8 @@ class ResidualPPOCfg:
         if self.depth_actor_pool < 0:
             raise ValueError(f"depth_actor_pool must be >= 0 (0: off), got {self.depth_actor_pool}")
         if self.bodies:
-            k = len(self.bodies)
-            if self.num_envs % k or self.pool_size < k:
-                raise ValueError(
-                    f"bodies: num_envs ({self.num_envs}) must be a multiple of the {k} bodies "
-                    f"and pool_size ({self.pool_size}) at least {k}"
-                )
+            if (why := body_split_error(self.num_envs, self.pool_size, len(self.bodies))) is not None:
+                raise ValueError(f"bodies: {why}")
             if self.replanned_route or self.depth_actor_pool:
                 raise ValueError(
                     "bodies: a policy shared by several bodies takes neither replanned_route nor depth_actor_pool"
@@ -144,7 +140,11 @@ class ResidualPPOCfg:
         """
         k = len(bodies)
         return replace(
-            self, bodies=bodies, num_envs=k * max(1, self.num_envs // k), pool_size=max(k, self.pool_size)
+            self,
+            embodiment=SHARED_EMBODIMENT,
+            bodies=bodies,
+            num_envs=k * max(1, self.num_envs // k),
+            pool_size=max(k, self.pool_size),
         )
 
     def sim_cfg(self, camera: CameraCfg) -> SimCfg:

@@ -22,14 +22,20 @@ from torch import nn
 from torch.utils.tensorboard import SummaryWriter
 
 from compass import threads
-from compass.config import save_yaml, to_dict
+from compass.config import ConfigError, from_dict, save_yaml, to_dict
 from compass.models.residual import DepthCritic, ResidualActor
 from compass.models.world_model import BaseNavigator
-from compass.policies.loading import SHARED, SpecialistSpec, load_base_policy, residual_actor
-from compass.policies.runs import latest_checkpoint, load_checkpoint, resolve_checkpoint, save_checkpoint
+from compass.policies.loading import SpecialistSpec, load_base_policy, residual_actor
+from compass.policies.runs import (
+    latest_checkpoint,
+    load_checkpoint,
+    read_meta,
+    resolve_checkpoint,
+    save_checkpoint,
+)
 from compass.progress import progress_bar
 from compass.sim.embodiments import get_embodiment
-from compass.sim.simcfg import CameraCfg
+from compass.sim.simcfg import SHARED_EMBODIMENT, CameraCfg
 from compass.train.config import ResidualPPOCfg
 from compass.train.distributed import Rank, check_in_sync
 from compass.train.residual_env import ResidualNavEnv
@@ -106,6 +112,42 @@ def _policy_kl(actor: ResidualActor, obs: Any, old_mean: torch.Tensor, old_std: 
     return float(kl.sum(-1).mean())
 
 
+def _robots(spec: SpecialistSpec) -> list[str]:
+    """The robots a spec's policy drives, by name (a YAML body's path may move with its folder)."""
+    return [get_embodiment(b).name for b in spec.bodies or [spec.embodiment]]
+
+
+def run_spec(cfg: ResidualPPOCfg) -> SpecialistSpec:
+    """What a run of ``cfg`` says about itself in its checkpoints (``SpecialistSpec``)."""
+    robot = SHARED_EMBODIMENT if cfg.shared else cfg.embodiment
+    return SpecialistSpec(
+        robot, cfg.residual, cfg.route, cfg.depth_actor_pool, tuple(str(b) for b in cfg.bodies)
+    )
+
+
+def check_resumable(run_dir: str | Path, cfg: ResidualPPOCfg) -> None:
+    """Refuse, in one line, a run folder whose checkpoints are of another policy than ``cfg``'s.
+
+    Other robots, residual or not, depth: resuming it would fail or mix them.
+    """
+    run_dir = Path(run_dir)
+    ckpt = latest_checkpoint(run_dir)
+    meta = read_meta(ckpt) if ckpt is not None else {}
+    if "spec" not in meta:  # nothing trained yet, or written before specs: nothing to compare
+        return
+    spec = run_spec(cfg)
+    saved = from_dict(SpecialistSpec, meta["spec"])
+    for what, a, b in (
+        ("residual or not", saved.residual, spec.residual),
+        ("depth_actor_pool", saved.depth_pool, spec.depth_pool),
+        ("robots", _robots(saved), _robots(spec)),
+    ):
+        if a != b:
+            raise ConfigError(
+                f"{run_dir}: its checkpoints differ in {what} ({a} there, {b} here); use another --out"
+            )
+
+
 def train_residual(
     base_dir: str | Path,
     out_dir: str | Path,
@@ -142,15 +184,7 @@ def train_residual(
     holder = ActorCritic(actor, critic)
     meta = {
         "kind": "residual",
-        "spec": to_dict(
-            SpecialistSpec(
-                SHARED if cfg.shared else cfg.embodiment,
-                cfg.residual,
-                cfg.route,
-                cfg.depth_actor_pool,
-                tuple(str(b) for b in cfg.bodies),
-            )
-        ),
+        "spec": to_dict(run_spec(cfg)),
         "config": to_dict(cfg),
         "base": str(base_ckpt.resolve()),
         "camera": to_dict(camera),
@@ -159,6 +193,7 @@ def train_residual(
     if rank.main:
         save_yaml({"residual_ppo": cfg, "base": str(base_dir)}, out_dir / "config.yaml")
     start, env_steps = 0, 0
+    check_resumable(out_dir, cfg)
     ckpt = latest_checkpoint(out_dir)
     if ckpt is not None:
         saved, _ = load_checkpoint(ckpt, holder, alg.optimizer, restore_rng=rank.world_size == 1)
