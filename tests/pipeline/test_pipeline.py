@@ -389,7 +389,7 @@ def test_the_zero_shot_stage_can_drive_its_bodies_with_a_specialist_each(run_cop
             assert f.attrs["embodiment"] == str(path.resolve())
     assert not (z / "results" / "shared_h1.json").exists()
     assert zero_shot_done(cfg, root)
-    with pytest.raises(ConfigError, match="body_policy 'specialists'"):
+    with pytest.raises(ConfigError, match="body_policy 'specialists'.*pass --body-policy specialists"):
         run_zero_shot(replace(CFG, zero_shot=True), root, Workers())
     (z / "body_policy.txt").unlink()  # a root from before the choice: its specialists say which
     with pytest.raises(ConfigError, match="body_policy 'specialists'"):

@@ -196,7 +196,7 @@ def _check_body_policy(z: Path, policy: str) -> None:
     if was is not None and was != policy:
         raise ConfigError(
             f"{z}: this zero-shot stage was run with body_policy '{was}', not '{policy}': "
-            "give the other its own --root (or remove the folder)"
+            f"pass --body-policy {was} to go on with it, or give '{policy}' its own --root"
         )
     z.mkdir(parents=True, exist_ok=True)
     mark.write_text(policy + "\n")
