@@ -49,7 +49,11 @@ def sixths(run: Path) -> dict[str, list[float]]:
     return out
 
 
-BLOCKS = SIXTHS | {"learning_rate": "policy/learning_rate", "kl": "policy/kl"}
+BLOCKS = SIXTHS | {
+    "learning_rate": "policy/learning_rate",
+    "kl": "policy/kl",
+    "iteration_s": "perf/iteration_s",
+}
 """Scalars whose per-block means ``--blocks`` reports."""
 
 

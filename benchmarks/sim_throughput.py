@@ -1,9 +1,12 @@
 """Simulator throughput: env-steps per second and the ray engine's share of a step.
 
 Prints one JSON object per env count. Each step includes locomotion, collision, rewards,
-auto-resets and rendering RGB + depth + semantics for every env.
+auto-resets and rendering RGB + depth + semantics for every env. ``--bodies K`` steps K random
+bodies (``compass.sim.bodies.sample_bodies``, seed 0) as one batch (``compass.sim.mix.BodyMix``:
+each body gets num_envs / K envs and its own scene instances) instead of one robot:
 
     python benchmarks/sim_throughput.py [--envs 1,8,64,256] [--seconds 3]
+    python benchmarks/sim_throughput.py --envs 64 --bodies 16 --seconds 10
 """
 
 from __future__ import annotations
@@ -15,26 +18,34 @@ import time
 
 import torch
 
+from compass.sim.bodies import sample_bodies
 from compass.sim.env import NavVecEnv
+from compass.sim.mix import BodyMix
 from compass.sim.simcfg import CameraCfg, SimCfg
 
 
-def measure(num_envs: int, seconds: float, scene: str, height: int, width: int, embodiment: str) -> dict:
-    """Step ``num_envs`` envs with a forward-driving policy for about ``seconds``."""
+def measure(
+    num_envs: int, seconds: float, scene: str, height: int, width: int, embodiment: str, bodies: int = 0
+) -> dict:
+    """Step ``num_envs`` envs with a forward-driving policy for about ``seconds`` (``bodies`` > 0: a mix)."""
     cfg = SimCfg(
         num_envs=num_envs,
         scene=scene,
         embodiment=embodiment,
-        pool_size=8,
+        pool_size=max(8, bodies),
         camera=CameraCfg(height, width),
     )
-    env = NavVecEnv(cfg)
+    t_build = time.perf_counter()
+    env = BodyMix(cfg, sample_bodies(bodies, seed=0)) if bodies else NavVecEnv(cfg)
+    build_s = time.perf_counter() - t_build
+    parts = env.envs if isinstance(env, BodyMix) else [env]
     env.reset()
     g = torch.Generator().manual_seed(0)
     actions = torch.zeros(num_envs, 3)
     for _ in range(5):  # warm up (numba compile, allocator)
         env.step(actions)
-    env.timing.update(ray_s=0.0, render_s=0.0, step_s=0.0)
+    for part in parts:
+        part.timing.update(ray_s=0.0, render_s=0.0, step_s=0.0)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds or steps < 3:
         actions = torch.rand(num_envs, 3, generator=g) * torch.tensor([1.2, 0.2, 1.0]) - torch.tensor(
@@ -47,12 +58,14 @@ def measure(num_envs: int, seconds: float, scene: str, height: int, width: int, 
     return {
         "num_envs": num_envs,
         "steps_per_s": round(steps * num_envs / elapsed, 1),
-        "ray_fraction": round(env.timing["ray_s"] / elapsed, 3),
-        "render_fraction": round(env.timing["render_s"] / elapsed, 3),
+        "ray_fraction": round(sum(p.timing["ray_s"] for p in parts) / elapsed, 3),
+        "render_fraction": round(sum(p.timing["render_s"] for p in parts) / elapsed, 3),
+        "build_s": round(build_s, 2),
+        "bodies": bodies or 1,
         "height": height,
         "width": width,
         "scene": scene,
-        "embodiment": embodiment,
+        "embodiment": embodiment if not bodies else f"{bodies} random bodies",
         "cpus": os.cpu_count(),
     }
 
@@ -65,11 +78,14 @@ def main() -> None:
     parser.add_argument("--embodiment", default="carter")
     parser.add_argument("--height", type=int, default=64)
     parser.add_argument("--width", type=int, default=96)
+    parser.add_argument("--bodies", type=int, default=0, help="step this many random bodies as one batch")
     args = parser.parse_args()
     torch.set_num_threads(os.cpu_count() or 1)
     for n in (int(x) for x in args.envs.split(",")):
         print(
-            json.dumps(measure(n, args.seconds, args.scene, args.height, args.width, args.embodiment)),
+            json.dumps(
+                measure(n, args.seconds, args.scene, args.height, args.width, args.embodiment, args.bodies)
+            ),
             flush=True,
         )
 

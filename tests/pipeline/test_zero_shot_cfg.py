@@ -32,7 +32,8 @@ def test_a_negative_embedding_noise_is_refused():
 
 def test_the_shared_policy_is_evaluated_only_when_there_are_bodies_to_train_it(tmp_path):
     """``body_policy="shared"`` with body counts of 0 only: no shared policy, so no cells of it."""
-    from compass.pipeline.zero_shot import _cells, shared_folder
+    from compass.jobs import Workers
+    from compass.pipeline.zero_shot import _body_data_jobs, _cells, _Clock, body_files, shared_folder
 
     base = get_preset("quick")
     for bodies, expected in (((0, 1), 1), ((0,), 0)):
@@ -40,3 +41,6 @@ def test_the_shared_policy_is_evaluated_only_when_there_are_bodies_to_train_it(t
         cfg = replace(base, zero_shot=True, zero_shot_cfg=zs)
         shared = [c for c in _cells(cfg, tmp_path) if c.policy_dir == shared_folder(tmp_path)]
         assert len(shared) == expected * len({*cfg.rl_embodiments, "digit"}), bodies
+        if not expected:  # and no policy is trained for the bodies there are none of
+            _body_data_jobs(cfg, tmp_path, body_files(cfg, tmp_path), _Clock(tmp_path / "t.json"), Workers())
+            assert not (tmp_path / "zero_shot" / "rl").exists()

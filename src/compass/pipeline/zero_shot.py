@@ -206,6 +206,8 @@ def _body_data_jobs(
     cfg: PipelineCfg, root: Path, bodies: list[Path], clock: _Clock, workers: Workers
 ) -> None:
     """Train what drives the bodies and record each body's dataset (whatever is missing)."""
+    if not bodies:  # body counts of 0 only: nothing to drive (and no policy shared by none)
+        return
     zs, z = cfg.zero_shot_cfg, _dir(root)
     episodes = cfg.record_specialists.episodes
     todo = [b for b in bodies if not recorded(z / "data" / f"{b.stem}.h5", episodes)]

@@ -13,9 +13,10 @@ as it would step a ``NavVecEnv``.
     obs, _ = mix.reset()
     obs, rewards, terminated, truncated, infos = mix.step(torch.zeros(64, 3))
 
-Measured on the 2-core Xeon VM (one thread, 64 envs at 64 x 96, a constant command): one
-body in one ``NavVecEnv`` of 64 envs steps 885 env-steps/s; 16 bodies of 4 envs each, 658
-(0.74 x), with 3.4 s to build the 16 pools against 0.9 s for one.
+Measured on the 2-core Xeon VM (``python benchmarks/sim_throughput.py --envs 64 --seconds 10
+--embodiment h1``, then ``--bodies 16``; 64 x 96 images): one robot in one ``NavVecEnv`` of 64
+envs steps 918 env-steps/s; 16 random bodies of 4 envs each, 667 (0.73 x), with 0.97 s to
+build their pools against 0.47 s for one.
 """
 
 from __future__ import annotations
