@@ -209,6 +209,28 @@ def cmd_demos_record(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_dataset_export(args: argparse.Namespace) -> int:
+    """``compass dataset export``: demonstrations as a LeRobot v3.0 dataset (atomic)."""
+    from compass.data.lerobot import export_lerobot
+    from compass.progress import progress_bar
+
+    bars: list[Any] = []
+
+    def progress(done: int, total: int) -> None:
+        if not bars:
+            bars.append(progress_bar(total=total, desc="export", unit="ep"))
+        bars[0].update(done - bars[0].n)
+
+    summary = export_lerobot(args.source, args.out, force=args.force, progress=progress)
+    for bar in bars:
+        bar.close()
+    print(
+        f"wrote {summary.out}: LeRobot v3.0, {summary.episodes} episodes, {summary.frames} frames "
+        f"in {summary.files} file(s), {summary.seconds:.1f} s"
+    )
+    return 0
+
+
 def cmd_train_il(args: argparse.Namespace) -> int:
     """``compass train il``: train (or resume) the base policy on demonstrations."""
     from compass.presets import get_preset

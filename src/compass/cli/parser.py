@@ -280,6 +280,19 @@ def build_parser() -> argparse.ArgumentParser:
     record.add_argument("--force", action="store_true", help="start over instead of resuming")
     record.set_defaults(handler=handlers.cmd_demos_record)
 
+    dataset = commands.add_parser("dataset", help="recorded episodes in other formats")
+    dataset_commands = dataset.add_subparsers(
+        dest="dataset_command", required=True, metavar="DATASET_COMMAND"
+    )
+    dex = dataset_commands.add_parser("export", help="teacher demonstrations as a LeRobot v3.0 dataset")
+    dex.add_argument("source", metavar="IN", help="a demonstration .h5 file or a folder of shards")
+    dex.add_argument("--format", choices=("lerobot",), default="lerobot", help="the output format")
+    dex.add_argument("--out", required=True, type=_out_dir, help="the dataset folder (must not exist)")
+    dex.add_argument(
+        "--force", action="store_true", help="replace an existing --out once the new one is complete"
+    )
+    dex.set_defaults(handler=handlers.cmd_dataset_export)
+
     train = commands.add_parser("train", help="train a stage")
     train_commands = train.add_subparsers(dest="train_command", required=True, metavar="TRAIN_COMMAND")
     il = train_commands.add_parser("il", help="stage 1: world model + base policy from demonstrations")
