@@ -14,12 +14,17 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from compass.config import ConfigError
 from compass.data import lerobot
 from compass.data.demos import load_demos
 from compass.data.episodes import DatasetError
-from compass.data.lerobot import ExportError, export_lerobot, task_string
+from compass.data.lerobot import ExportError, export_lerobot, import_lerobot, task_string
+from compass.data.specialists import load_specialist_data
+from compass.policies.runs import latest_checkpoint
 from compass.sim.bodies import physical_features
 from compass.sim.embodiments import get_embodiment
+from compass.train.distill import train_distill
+from tests.conftest import TINY_DISTILL
 
 ROOT = Path(__file__).resolve().parents[2]
 READER_DIR = Path(__file__).parent / "lerobot_reader"
@@ -44,11 +49,8 @@ def exported(tiny_demos: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
     return out
 
 
-def test_lerobot_reader_loads_the_export(exported: Path, tiny_demos: Path, tmp_path: Path) -> None:
-    arrays, attrs = load_demos(tiny_demos)
-    frames = len(arrays["episode"])
-    starts = np.flatnonzero(np.r_[True, np.diff(arrays["episode"]) != 0])
-    picks = [0, int(starts[-1]), int(starts[-1]) + 7, frames - 1]
+def _read(root: Path, picks: list[int], tmp_path: Path) -> dict:
+    """What LeRobot's reader sees in ``root`` (frames ``picks``), run in the reader venv, offline."""
     env = {
         **os.environ,
         "HF_HUB_OFFLINE": "1",
@@ -57,14 +59,32 @@ def test_lerobot_reader_loads_the_export(exported: Path, tiny_demos: Path, tmp_p
         "PYTHONPATH": str(READER_DIR / "standin"),
     }
     run = subprocess.run(
-        [str(_reader_python()), str(READER_DIR / "read_dataset.py"), str(exported), *map(str, picks)],
+        [str(_reader_python()), str(READER_DIR / "read_dataset.py"), str(root), *map(str, picks)],
         capture_output=True,
         text=True,
         env=env,
         timeout=300,
     )
     assert run.returncode == 0, run.stderr[-3000:]
-    seen = json.loads(run.stdout.strip().splitlines()[-1])
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+def _doctor(root: Path) -> dict:
+    """lerobot-doctor's report on ``root`` (in the project's venv), after it exited 0 with ``--ci``."""
+    doctor = Path(sys.executable).parent / "lerobot-doctor"
+    run = subprocess.run([str(doctor), "check", str(root), "--ci"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout[-3000:]
+    report = json.loads(run.stdout[: run.stdout.rindex("}") + 1])
+    assert report["codebase_version"] == "v3.0" and report["summary"]["FAIL"] == 0
+    return {c["name"]: c["severity"] for c in report["checks"]}
+
+
+def test_lerobot_reader_loads_the_export(exported: Path, tiny_demos: Path, tmp_path: Path) -> None:
+    arrays, attrs = load_demos(tiny_demos)
+    frames = len(arrays["episode"])
+    starts = np.flatnonzero(np.r_[True, np.diff(arrays["episode"]) != 0])
+    picks = [0, int(starts[-1]), int(starts[-1]) + 7, frames - 1]
+    seen = _read(exported, picks, tmp_path)
     assert seen["video_backend"] == "torchcodec"
     assert seen["num_episodes"] == attrs["episodes"] == len(starts)
     assert seen["num_frames"] == frames
@@ -88,12 +108,7 @@ def test_lerobot_reader_loads_the_export(exported: Path, tiny_demos: Path, tmp_p
 
 
 def test_lerobot_doctor_passes_the_export(exported: Path) -> None:
-    doctor = Path(sys.executable).parent / "lerobot-doctor"
-    run = subprocess.run([str(doctor), "check", str(exported), "--ci"], capture_output=True, text=True)
-    assert run.returncode == 0, run.stdout[-3000:]
-    report = json.loads(run.stdout[: run.stdout.rindex("}") + 1])
-    assert report["codebase_version"] == "v3.0" and report["summary"]["FAIL"] == 0
-    names = {c["name"]: c["severity"] for c in report["checks"]}
+    names = _doctor(exported)
     for check in ("Metadata & Format Compliance", "Temporal Consistency", "Video Integrity"):
         assert names[check] == "PASS", (check, names)
 
@@ -113,19 +128,60 @@ def test_index_columns_follow_on_across_files(exported: Path, tiny_demos: Path) 
     )
 
 
-def test_export_refuses_existing_out_and_specialist_data(
-    exported: Path, tiny_demos: Path, tmp_path: Path
-) -> None:
-    with pytest.raises(ExportError, match="exists; use another --out or --force"):
+def test_specialist_rollout_round_trip(tiny_specialist_data: Path, tmp_path: Path) -> None:
+    """Specialist rollout -> LeRobot (read by LeRobot and the doctor) -> HDF5, equal; distill trains on it."""
+    src = tiny_specialist_data / "h1.h5"
+    arrays, attrs = load_specialist_data(src)
+    summary = export_lerobot(src, tmp_path / "ds", frames_per_file=40)
+    assert summary.kind == "specialist" and summary.files >= 2
+    seen = _read(tmp_path / "ds", [0, len(arrays["action"]) - 1], tmp_path)
+    assert seen["num_frames"] == len(arrays["action"]) and seen["num_episodes"] == attrs["episodes"]
+    assert seen["robot_type"] == "h1" and "observation.images.front" not in seen["features"]
+    assert seen["features"]["observation.latent"]["shape"] == [arrays["p_hat"].shape[1]]
+    np.testing.assert_array_equal(np.asarray(seen["actions"], np.float32), arrays["action"])
+    np.testing.assert_array_equal(np.asarray(seen["latent"][1], np.float32), arrays["p_hat"][-1])
+    assert _doctor(tmp_path / "ds")["Temporal Consistency"] == "PASS"
+
+    back = import_lerobot(tmp_path / "ds", tmp_path / "data" / "h1.h5")
+    again, again_attrs = load_specialist_data(back)
+    assert again.keys() == arrays.keys()
+    for key in arrays:
+        np.testing.assert_array_equal(again[key], arrays[key], err_msg=key)
+    for key in ("embodiment", "scene", "seed", "specialist", "config", "config_hash", "episodes", "frames"):
+        assert again_attrs[key] == attrs[key], key
+    run = train_distill(tmp_path / "data", tmp_path / "gen", TINY_DISTILL, show_progress=False)
+    assert (latest_checkpoint(run) / "meta.json").is_file()
+
+
+def test_bad_input_is_refused_in_one_line(exported: Path, tiny_demos: Path, tmp_path: Path) -> None:
+    with pytest.raises(ExportError, match="holds a LeRobot dataset already; use another --out or --force"):
         export_lerobot(tiny_demos, exported)
-    specialist = tmp_path / "specialist.h5"
-    with h5py.File(specialist, "w") as f:
-        f.create_dataset("p_hat", data=np.zeros((4, 34), np.float32))
-    with pytest.raises(ExportError, match="specialist rollout holds the base's latent"):
-        export_lerobot(specialist, tmp_path / "out")
     with pytest.raises(DatasetError, match="file not found"):
         export_lerobot(tmp_path / "none.h5", tmp_path / "out")
-    assert not (tmp_path / "out").exists()
+    text = tmp_path / "notes.h5"
+    text.write_text("not hdf5")
+    with pytest.raises(DatasetError, match="not a readable HDF5 file"):
+        export_lerobot(text, tmp_path / "out")
+    broken = tmp_path / "broken.h5"  # episode 1's last row lost its 'done' flag
+    shutil.copy(tiny_demos, broken)
+    with h5py.File(broken, "a") as f:
+        done = f["done"][:]
+        done[np.flatnonzero(done)[1]] = False
+        f["done"][:] = done
+    with pytest.raises(ExportError, match="episode 1 has mismatched lengths"):
+        export_lerobot(broken, tmp_path / "out")
+    robotless = tmp_path / "robotless.h5"
+    shutil.copy(tiny_demos, robotless)
+    with h5py.File(robotless, "a") as f:
+        f.attrs["embodiment"] = "no_such_robot"
+    with pytest.raises(ConfigError, match="unknown embodiment 'no_such_robot'"):
+        export_lerobot(robotless, tmp_path / "out")
+    with pytest.raises(ExportError, match="only those import"):
+        import_lerobot(exported, tmp_path / "back.h5")
+    with pytest.raises(ExportError, match="not a LeRobot dataset"):
+        import_lerobot(tmp_path, tmp_path / "back.h5")
+    assert not (tmp_path / "out").exists() and not (tmp_path / "back.h5").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
 def test_a_killed_export_leaves_no_dataset(

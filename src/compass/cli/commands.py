@@ -225,9 +225,17 @@ def cmd_dataset_export(args: argparse.Namespace) -> int:
     for bar in bars:
         bar.close()
     print(
-        f"wrote {summary.out}: LeRobot v3.0, {summary.episodes} episodes, {summary.frames} frames "
-        f"in {summary.files} file(s), {summary.seconds:.1f} s"
+        f"wrote {summary.out}: LeRobot v3.0 ({summary.kind}), {summary.episodes} episodes, "
+        f"{summary.frames} frames in {summary.files} file(s), {summary.seconds:.1f} s"
     )
+    return 0
+
+
+def cmd_dataset_import(args: argparse.Namespace) -> int:
+    """``compass dataset import``: an exported specialist rollout back to its HDF5 schema."""
+    from compass.data.lerobot import import_lerobot
+
+    print(f"wrote {import_lerobot(args.source, args.out, force=args.force)}")
     return 0
 
 

@@ -284,14 +284,26 @@ def build_parser() -> argparse.ArgumentParser:
     dataset_commands = dataset.add_subparsers(
         dest="dataset_command", required=True, metavar="DATASET_COMMAND"
     )
-    dex = dataset_commands.add_parser("export", help="teacher demonstrations as a LeRobot v3.0 dataset")
-    dex.add_argument("source", metavar="IN", help="a demonstration .h5 file or a folder of shards")
+    dex = dataset_commands.add_parser("export", help="recorded episodes as a LeRobot v3.0 dataset")
+    dex.add_argument(
+        "source",
+        metavar="IN",
+        help="demonstrations (.h5 or a folder of shards) or a specialist rollout (.h5)",
+    )
     dex.add_argument("--format", choices=("lerobot",), default="lerobot", help="the output format")
     dex.add_argument("--out", required=True, type=_out_dir, help="the dataset folder (must not exist)")
     dex.add_argument(
         "--force", action="store_true", help="replace an existing --out once the new one is complete"
     )
     dex.set_defaults(handler=handlers.cmd_dataset_export)
+    dim = dataset_commands.add_parser("import", help="an exported specialist rollout back to HDF5")
+    dim.add_argument("source", metavar="DIR", help="a LeRobot dataset written by 'compass dataset export'")
+    dim.add_argument("--format", choices=("lerobot",), default="lerobot", help="the input format")
+    dim.add_argument(
+        "--out", required=True, type=_out_file(".h5", ".hdf5"), help="the specialist dataset (.h5) to write"
+    )
+    dim.add_argument("--force", action="store_true", help="replace an existing --out")
+    dim.set_defaults(handler=handlers.cmd_dataset_import)
 
     train = commands.add_parser("train", help="train a stage")
     train_commands = train.add_subparsers(dest="train_command", required=True, metavar="TRAIN_COMMAND")

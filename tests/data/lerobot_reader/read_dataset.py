@@ -27,8 +27,13 @@ print(
             "actions": actions.tolist(),
             "tasks": [item["task"] for item in items],
             "episode_index": [int(item["episode_index"]) for item in items],
-            "frames": [(item["observation.images.front"].numpy() * 255).round().tolist() for item in items],
-            "state": [item["observation.state"].tolist() for item in items],
+            "frames": [
+                (item["observation.images.front"].numpy() * 255).round().tolist()
+                for item in items
+                if "observation.images.front" in item
+            ],
+            "state": [item["observation.state"].tolist() for item in items if "observation.state" in item],
+            "latent": [item["observation.latent"].tolist() for item in items if "observation.latent" in item],
             "embodiment": [item["observation.embodiment"].tolist() for item in items],
         }
     )
