@@ -12,6 +12,7 @@ default: one control step is small.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 ENV_VAR = "COMPASS_THREADS"
 _configured: int | None = None
@@ -149,3 +150,19 @@ def adapt() -> int:
             torch.set_num_threads(want)
             numba.set_num_threads(min(want, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     return torch.get_num_threads()
+
+
+def machine_summary() -> str:
+    """``"<cores> cores, <CPU model>"``: what run records and benchmarks name the machine by."""
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        names = [
+            ln.split(":", 1)[1].strip()
+            for ln in cpuinfo.read_text().splitlines()
+            if ln.startswith("model name")
+        ]
+        cpu = names[0] if names else cpu
+    return f"{os.cpu_count()} cores, {cpu}"

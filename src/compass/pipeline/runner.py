@@ -7,6 +7,7 @@ import shutil
 import time
 from pathlib import Path
 
+from compass import threads
 from compass.config import ConfigError, changed_fields, load_yaml, save_yaml, to_dict
 from compass.eval.benchmark import write_benchmark, write_summary
 from compass.files import atomic_output, merge_json, write_atomic
@@ -108,8 +109,6 @@ def run_pipeline(
 
 def _run_info(cfg: PipelineCfg) -> dict[str, str]:
     """Preset, commit and machine of this call (``compass report`` prints them with the results)."""
-    import os
-    import platform
     import subprocess
 
     here = Path(__file__).resolve().parent
@@ -119,16 +118,7 @@ def _run_info(cfg: PipelineCfg) -> dict[str, str]:
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit = ""
-    cpu = platform.processor() or platform.machine()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        names = [
-            ln.split(":", 1)[1].strip()
-            for ln in cpuinfo.read_text().splitlines()
-            if ln.startswith("model name")
-        ]
-        cpu = names[0] if names else cpu
-    return {"preset": cfg.name, "commit": commit or "unknown", "machine": f"{os.cpu_count()} cores, {cpu}"}
+    return {"preset": cfg.name, "commit": commit or "unknown", "machine": threads.machine_summary()}
 
 
 def _warn_changed_config(cfg: PipelineCfg, path: Path) -> None:
