@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import shutil
+from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
-from compass.data.demos import load_demos, record_demos
-from compass.data.episodes import DatasetError
+from compass.data.demos import _fields, load_demos, record_demos
+from compass.data.episodes import DatasetError, EpisodeWriter, copy_dataset
 from tests.conftest import RECORD
 
 
@@ -29,7 +31,7 @@ def test_demos_schema_and_content(tiny_demos):
 
 def test_recording_resumes_and_keeps_what_was_written(tmp_path, tiny_demos):
     out = tmp_path / "d.h5"
-    shutil.copyfile(tiny_demos, out)  # RECORD's 4 episodes, as a first record_demos(RECORD, out) writes
+    copy_dataset(tiny_demos, out)  # RECORD's 4 episodes, as a first record_demos(RECORD, out) writes
     first, _ = load_demos(out, ("action", "episode"))
     record_demos(dataclasses.replace(RECORD, episodes=6), out)
     both, attrs = load_demos(out, ("action", "episode"))
@@ -51,10 +53,10 @@ def test_bad_dataset_files_get_clear_errors(tmp_path, tiny_demos):
     with pytest.raises(DatasetError):
         load_demos(truncated)
     wrong = tmp_path / "wrong.h5"
-    wrong.write_bytes(tiny_demos.read_bytes())
+    wrong.write_bytes(tiny_demos.read_bytes())  # a copy of the head reads the same segments
     with h5py.File(wrong, "a") as f:
-        del f["action"]
-        f.create_dataset("action", data=np.zeros((int(f.attrs["frames"]), 2), np.float32))
+        fields = json.loads(f.attrs["fields"])
+        f.attrs["fields"] = json.dumps({**fields, "action": [[2], fields["action"][1]]})
     with pytest.raises(DatasetError, match=r"dataset 'action' is float32\[2\], expected float32\[3\]"):
         load_demos(wrong)
     other = tmp_path / "other.h5"
@@ -73,8 +75,8 @@ def test_shards_split_the_episodes_and_load_as_one_dataset(tmp_path, tiny_demos)
         dataclasses.replace(RECORD, episodes=2, shards=3)
     folder = tmp_path / "shards"
     folder.mkdir()
-    (folder / "shard_0.h5").write_bytes(tiny_demos.read_bytes())
-    (folder / "shard_1.h5").write_bytes(tiny_demos.read_bytes())
+    copy_dataset(tiny_demos, folder / "shard_0.h5")
+    copy_dataset(tiny_demos, folder / "shard_1.h5")
     one, one_attrs = load_demos(tiny_demos)
     both, attrs = load_demos(folder)
     n, eps = int(one_attrs["frames"]), int(one_attrs["episodes"])
@@ -84,3 +86,32 @@ def test_shards_split_the_episodes_and_load_as_one_dataset(tmp_path, tiny_demos)
     assert len(np.unique(both["episode"])) == 2 * eps
     with pytest.raises(DatasetError, match="no demonstration files"):
         load_demos(tmp_path)  # a folder without *.h5 (the shards are one level down)
+
+
+REPRO = Path(__file__).resolve().parents[3] / "shared" / "repro" / "demos_killed_mid_write.h5"
+
+
+@pytest.mark.skipif(not REPRO.is_file(), reason="shared/repro is not beside the checkout")
+def test_the_killed_mid_write_reproducer_keeps_its_intact_episodes(tmp_path, capsys):
+    """The file a SIGKILL left with a damaged rgb chunk: refused in one line, salvaged when asked or resumed."""
+    with pytest.raises(
+        DatasetError, match=r"dataset 'rgb' is unreadable .*rerun the command that recorded it"
+    ):
+        load_demos(REPRO)
+    arrays, attrs = load_demos(REPRO, salvage=True)
+    assert int(attrs["episodes"]) == 10 and len(np.unique(arrays["episode"])) == 10
+    assert "dropped 1 of 11 episode(s) with unreadable data (episodes 10)" in capsys.readouterr().err
+    copy = tmp_path / "d.h5"
+    shutil.copyfile(REPRO, copy)
+    with h5py.File(REPRO, "r") as f:
+        recorded = dict(f.attrs)
+    h, w = arrays["rgb"].shape[1:3]
+    warnings: list[str] = []
+    writer = EpisodeWriter(copy, _fields(h, w), {}, str(recorded["config_hash"]), warn=warnings.append)
+    assert writer.episodes == 10 and "converted to segments; dropped 1 of 11" in warnings[0]
+    writer.close()
+    again, _ = load_demos(copy)  # whole again, and the same intact episodes
+    for name in ("rgb", "action", "episode"):
+        np.testing.assert_array_equal(again[name], arrays[name])
+    with pytest.raises(DatasetError, match="recorded with a different config; use a new --out or --force"):
+        record_demos(dataclasses.replace(RECORD, episodes=12), copy)  # today's config is another

@@ -16,8 +16,8 @@ import pytest
 
 from compass.config import ConfigError
 from compass.data import lerobot
-from compass.data.demos import load_demos
-from compass.data.episodes import DatasetError
+from compass.data.demos import _fields, load_demos
+from compass.data.episodes import DatasetError, EpisodeWriter, copy_dataset, episode_bounds
 from compass.data.lerobot import ExportError, export_lerobot, import_lerobot, task_string
 from compass.data.specialists import load_specialist_data
 from compass.policies.runs import latest_checkpoint
@@ -163,15 +163,17 @@ def test_bad_input_is_refused_in_one_line(exported: Path, tiny_demos: Path, tmp_
     with pytest.raises(DatasetError, match="not a readable HDF5 file"):
         export_lerobot(text, tmp_path / "out")
     broken = tmp_path / "broken.h5"  # episode 1's last row lost its 'done' flag
-    shutil.copy(tiny_demos, broken)
-    with h5py.File(broken, "a") as f:
-        done = f["done"][:]
-        done[np.flatnonzero(done)[1]] = False
-        f["done"][:] = done
+    arrays, attrs = load_demos(tiny_demos)
+    arrays["done"][np.flatnonzero(arrays["done"])[1]] = False
+    h, w = arrays["rgb"].shape[1:3]
+    writer = EpisodeWriter(broken, _fields(h, w), {"embodiment": "carter", "config": "{}"}, "x")
+    for a, b in episode_bounds(arrays["episode"]):
+        writer.append({k: v[a:b] for k, v in arrays.items()})
+    writer.close()
     with pytest.raises(ExportError, match="episode 1 has mismatched lengths"):
         export_lerobot(broken, tmp_path / "out")
     robotless = tmp_path / "robotless.h5"
-    shutil.copy(tiny_demos, robotless)
+    copy_dataset(tiny_demos, robotless)
     with h5py.File(robotless, "a") as f:
         f.attrs["embodiment"] = "no_such_robot"
     with pytest.raises(ConfigError, match="unknown embodiment 'no_such_robot'"):
@@ -181,7 +183,7 @@ def test_bad_input_is_refused_in_one_line(exported: Path, tiny_demos: Path, tmp_
     with pytest.raises(ExportError, match="not a LeRobot dataset"):
         import_lerobot(tmp_path, tmp_path / "back.h5")
     assert not (tmp_path / "out").exists() and not (tmp_path / "back.h5").exists()
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".") or p.name.startswith("back")]
 
 
 def test_a_killed_export_leaves_no_dataset(

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from compass.config import ConfigError
+from compass.data.episodes import copy_dataset
 from compass.data.specialists import load_specialist_data
 from compass.eval.evaluate import evaluate_scene
 from compass.models.generalist import onehot_embedding, physical_embedding
@@ -99,7 +100,6 @@ def test_embedding_noise_makes_the_generalist_less_sensitive_to_its_embedding(ti
 
 
 def test_a_left_out_robots_data_is_absent_from_its_generalist(tiny_specialist_data, tmp_path):
-    import shutil
 
     import h5py
 
@@ -107,8 +107,8 @@ def test_a_left_out_robots_data_is_absent_from_its_generalist(tiny_specialist_da
 
     data = tmp_path / "data"
     data.mkdir()
-    shutil.copy(tiny_specialist_data / "h1.h5", data / "h1.h5")
-    shutil.copy(tiny_specialist_data / "h1.h5", data / "g1.h5")
+    copy_dataset(tiny_specialist_data / "h1.h5", data / "h1.h5")
+    copy_dataset(tiny_specialist_data / "h1.h5", data / "g1.h5")
     with h5py.File(data / "g1.h5", "r+") as f:  # the same rows, recorded "on g1"
         f.attrs["embodiment"] = "g1"
         g1_rows = len(f["action"])
@@ -129,7 +129,6 @@ def test_a_left_out_robots_data_is_absent_from_its_generalist(tiny_specialist_da
 
 
 def test_a_yaml_robot_is_left_out_by_its_file_or_its_stem(tiny_specialist_data, tmp_path):
-    import shutil
 
     import h5py
 
@@ -139,8 +138,8 @@ def test_a_yaml_robot_is_left_out_by_its_file_or_its_stem(tiny_specialist_data, 
     body = save_body(sample_bodies(1, seed=0)[0], tmp_path / "bodies")
     data = tmp_path / "data"
     data.mkdir()
-    shutil.copy(tiny_specialist_data / "h1.h5", data / "h1.h5")
-    shutil.copy(tiny_specialist_data / "h1.h5", data / "body.h5")
+    copy_dataset(tiny_specialist_data / "h1.h5", data / "h1.h5")
+    copy_dataset(tiny_specialist_data / "h1.h5", data / "body.h5")
     with h5py.File(data / "body.h5", "r+") as f:
         f.attrs["embodiment"] = str(body)
     cfg = dataclasses.replace(TINY_DISTILL, steps=5)
@@ -191,7 +190,7 @@ def test_a_onehot_generalist_on_more_than_eight_bodies_gets_a_slot_each(tiny_spe
         paths.append(path := save_body(body, tmp_path / "bodies"))
         files.append(tmp_path / "data" / f"{body.name}.h5")
         files[-1].parent.mkdir(exist_ok=True)
-        shutil.copy(tiny_specialist_data / "h1.h5", files[-1])
+        copy_dataset(tiny_specialist_data / "h1.h5", files[-1])
         with h5py.File(files[-1], "r+") as f:
             f.attrs["embodiment"] = str(path)
     cfg = dataclasses.replace(TINY_DISTILL, steps=5, embedding="onehot")
@@ -237,14 +236,14 @@ def test_specialists_of_one_base_copied_elsewhere_distil_and_of_two_bases_are_re
         meta_file = latest_checkpoint(run) / "meta.json"
         meta = json.loads(meta_file.read_text())
         meta_file.write_text(json.dumps({**meta, "base": str(base_copy)}))
-        shutil.copy(tiny_specialist_data / "h1.h5", tmp_path / name / "g1.h5")
+        copy_dataset(tiny_specialist_data / "h1.h5", tmp_path / name / "g1.h5")
         with h5py.File(tmp_path / name / "g1.h5", "r+") as f:
             f.attrs["embodiment"], f.attrs["specialist"] = "g1", str(run)
 
     cfg = dataclasses.replace(TINY_DISTILL, steps=5)
     for name in ("same", "other"):
         (tmp_path / name).mkdir()
-        shutil.copy(tiny_specialist_data / "h1.h5", tmp_path / name / "h1.h5")
+        copy_dataset(tiny_specialist_data / "h1.h5", tmp_path / name / "h1.h5")
     specialist_on(tmp_path / "base_copy" / base.name, "same")  # the same weights, another folder
     out = train_distill(tmp_path / "same", tmp_path / "gen", cfg, show_progress=False)
     assert read_meta(latest_checkpoint(out))["trained"] == ["h1", "g1"]

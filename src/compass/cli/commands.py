@@ -193,8 +193,10 @@ def cmd_demos_record(args: argparse.Namespace) -> int:
         camera_width=args.width,
         seed=args.seed,
     )
-    if args.force and out.exists():
-        out.unlink()
+    if args.force:
+        from compass.data.episodes import remove_dataset
+
+        remove_dataset(out)
     bars: list[Any] = []  # drawn at the first progress report, after the file was checked
 
     def progress(done: int, total: int) -> None:

@@ -27,7 +27,8 @@ dataset             shape / dtype       meaning
 ==================  ==================  ================================================
 
 File attributes: ``schema_version``, ``scene``, ``embodiment``, ``seed``, ``config`` (JSON),
-``config_hash``, ``episodes`` (complete episodes written), ``frames``.
+``config_hash``, ``episodes`` (complete episodes written), ``frames``. The episodes are
+stored as one segment file each beside the head file (``compass.data.episodes``).
 """
 
 from __future__ import annotations
@@ -38,13 +39,19 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 import torch
 
 from compass import threads
 from compass.data.config import RecordCfg
-from compass.data.episodes import DatasetError, EpisodeBuffers, EpisodeWriter, read_validated, stack_episode
+from compass.data.episodes import (
+    DatasetError,
+    EpisodeBuffers,
+    EpisodeWriter,
+    field_shape,
+    read_validated,
+    stack_episode,
+)
 from compass.sim.env import NavVecEnv
 from compass.sim.simcfg import CameraCfg, SimCfg
 from compass.teacher.controller import Teacher, TeacherCfg
@@ -193,37 +200,31 @@ def demo_route(attrs: dict[str, Any]) -> str:
 
 
 def load_demos(
-    path: str | Path, fields: tuple[str, ...] | None = None
+    path: str | Path, fields: tuple[str, ...] | None = None, salvage: bool = False
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read a demonstration file (or a folder of shards) into memory after validating its schema.
+    """Read a demonstration dataset (or a folder of shards) into memory after validating its schema.
 
-    Returns (arrays, attributes). A folder's ``*.h5`` files are read in name order as one
+    Returns (arrays, attributes). A folder's ``*.h5`` datasets are read in name order as one
     dataset: episode ids renumbered to follow on, ``episodes`` and ``frames`` summed,
     ``shards`` their number, the other attributes the first file's. Raises ``DatasetError``
-    with a one-line message for a missing, truncated or foreign file, or one whose datasets
-    have the wrong shape/dtype.
+    with a one-line message for a missing, damaged or foreign dataset, or one whose fields
+    have the wrong shape/dtype; ``salvage``: damaged episodes are left out with a one-line
+    warning instead (``compass.data.episodes``).
     """
     path = Path(path)
     if path.is_dir():
-        return _load_shards(path, fields)
-    if path.is_file():
-        try:
-            with h5py.File(path, "r") as f:
-                h, w = f["rgb"].shape[1:3] if "rgb" in f else (0, 0)
-        except OSError:
-            h, w = 0, 0  # read_validated reports the unreadable file
-    else:
-        h, w = 0, 0
-    return read_validated(path, _fields(h, w), fields)
+        return _load_shards(path, fields, salvage)
+    h, w = (field_shape(path, "rgb") or (0, 0))[:2]  # read_validated reports an unreadable file
+    return read_validated(path, _fields(h, w), fields, salvage)
 
 
 def _load_shards(
-    folder: Path, fields: tuple[str, ...] | None
+    folder: Path, fields: tuple[str, ...] | None, salvage: bool
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     files = sorted(folder.glob("*.h5"))
     if not files:
         raise DatasetError(f"{folder}: no demonstration files (*.h5) in this folder")
-    parts = [load_demos(f, fields) for f in files]
+    parts = [load_demos(f, fields, salvage) for f in files]
     offset, arrays = 0, []
     for part, attrs in parts:
         if "episode" in part:

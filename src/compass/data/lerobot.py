@@ -36,11 +36,10 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 
 from compass.data.demos import demo_route, load_demos
-from compass.data.episodes import DatasetError
+from compass.data.episodes import DatasetError, EpisodeWriter, field_shape, remove_dataset
 from compass.data.specialists import load_specialist_data
 from compass.interface import CONTROL_HZ, ROUTE_SEGMENTS
 from compass.sim.bodies import physical_features
@@ -261,11 +260,7 @@ def export_lerobot(
 
 
 def _is_specialist(path: Path) -> bool:
-    try:
-        with h5py.File(path, "r") as f:
-            return "p_hat" in f
-    except OSError:
-        return False  # load_demos reports the unreadable file
+    return field_shape(path, "p_hat") is not None
 
 
 def _group(bounds: list[tuple[int, int]], frames_per_file: int) -> list[list[int]]:
@@ -465,7 +460,6 @@ def import_lerobot(src: str | Path, out: str | Path, force: bool = False) -> Pat
     one-line message for a folder that is not such a dataset, or an existing ``out``.
     """
     _, pa, pq, _ = _modules()
-    from compass.data.episodes import EpisodeWriter
     from compass.data.specialists import specialist_fields
 
     src, out = Path(src), Path(out)
@@ -509,20 +503,17 @@ def import_lerobot(src: str | Path, out: str | Path, force: bool = False) -> Pat
     arrays["episode"] = data["episode_index"]
     arrays = {k: v.astype(fields[k][1]).reshape(len(v), *fields[k][0]) for k, v in arrays.items()}
     bounds = episode_bounds(src, arrays["episode"], arrays["done"])
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp.unlink(missing_ok=True)
+    remove_dataset(out)
     config_hash = str(attrs.pop("config_hash"))
-    for key in ("schema_version", "episodes", "frames"):
+    for key in ("schema_version", "episodes", "frames", "layout", "fields"):
         attrs.pop(key, None)
-    writer = EpisodeWriter(tmp, fields, attrs, config_hash)
+    writer = EpisodeWriter(out, fields, attrs, config_hash)
     try:
         for a, b in bounds:
             writer.append({k: v[a:b] for k, v in arrays.items()})
         writer.close()
     except BaseException:
-        writer.close()
-        tmp.unlink(missing_ok=True)
+        remove_dataset(out)
         raise
-    tmp.replace(out)
     return out

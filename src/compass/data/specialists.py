@@ -21,7 +21,14 @@ import torch
 from compass import threads
 from compass.config import ConfigError
 from compass.data.config import SpecialistRecordCfg
-from compass.data.episodes import EpisodeBuffers, EpisodeWriter, Fields, read_validated, stack_episode
+from compass.data.episodes import (
+    EpisodeBuffers,
+    EpisodeWriter,
+    Fields,
+    field_shape,
+    read_validated,
+    stack_episode,
+)
 from compass.policies.closed_loop import SpecialistPolicy
 from compass.policies.loading import load_specialist
 from compass.sim.embodiments import same_robot
@@ -125,17 +132,12 @@ def record_specialist(
 
 
 def load_specialist_data(
-    path: str | Path, names: tuple[str, ...] | None = None
+    path: str | Path, names: tuple[str, ...] | None = None, salvage: bool = False
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read and validate one specialist dataset (only the arrays ``names``, default all)."""
-    import h5py
+    """Read and validate one specialist dataset (only the arrays ``names``, default all).
 
+    ``salvage``: damaged episodes are left out with a one-line warning instead of refused.
+    """
     path = Path(path)
-    p_dim = 0
-    if path.is_file():
-        try:
-            with h5py.File(path, "r") as f:
-                p_dim = int(f["p_hat"].shape[1]) if "p_hat" in f else 0
-        except OSError:
-            pass
-    return read_validated(path, specialist_fields(p_dim), names)
+    p_dim = (field_shape(path, "p_hat") or (0,))[0]
+    return read_validated(path, specialist_fields(p_dim), names, salvage)

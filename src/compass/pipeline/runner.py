@@ -9,6 +9,7 @@ from pathlib import Path
 
 from compass import threads
 from compass.config import ConfigError, changed_fields, load_yaml, save_yaml, to_dict
+from compass.data.episodes import remove_dataset
 from compass.eval.benchmark import write_benchmark, write_summary
 from compass.files import atomic_output, merge_json, write_atomic
 from compass.jobs import Workers, resolve
@@ -62,8 +63,8 @@ def run_pipeline(
             for path in stage.outputs(root):
                 if path.is_dir():
                     shutil.rmtree(path)
-                elif path.exists():
-                    path.unlink()
+                else:
+                    remove_dataset(path)
         if not stage.enabled(cfg):
             print(f"[{i + 1}/{len(STAGES)}] {stage.name}: off (opt-in: --{stage.name.replace('_', '-')})")
             note(stage.name, "off")
