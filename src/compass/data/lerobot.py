@@ -197,7 +197,7 @@ def export_lerobot(
     video_size = arrays["rgb"].shape[1:3] if kind == "demos" else None
 
     out.parent.mkdir(parents=True, exist_ok=True)
-    for stale in out.parent.glob(f".{out.name}.partial-*"):
+    for stale in [*out.parent.glob(f".{out.name}.partial-*"), *out.parent.glob(f".{out.name}.old-*")]:
         shutil.rmtree(stale, ignore_errors=True)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     tmp.mkdir()
@@ -250,9 +250,11 @@ def export_lerobot(
             kind, robot, features, arrays, attrs, len(bounds), len(tasks), len(embodiment), video_size
         )
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=2))
-        if out.exists():
-            shutil.rmtree(out)
+        old = out.parent / f".{out.name}.old-{os.getpid()}"
+        if out.exists():  # moved aside whole, so a kill never leaves half of it at ``out``
+            out.rename(old)
         tmp.rename(out)
+        shutil.rmtree(old, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
