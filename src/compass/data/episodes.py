@@ -171,6 +171,10 @@ class EpisodeWriter:
             tmp.unlink()
         if self.path.exists():
             found = _head_attrs(self.path, "cannot resume")
+            if "config_hash" not in found or "schema_version" not in found:
+                raise DatasetError(
+                    f"{self.path}: cannot resume, not a compass dataset of this kind; use a new --out or --force"
+                )
             if found.get("config_hash") != config_hash:
                 raise DatasetError(
                     f"{self.path}: recorded with a different config; use a new --out or --force"
