@@ -115,6 +115,8 @@ def _dataset_state(
             return None
         arrays, _ = load(out)
         ids = arrays["episode"]
+        if len(ids) == 0:  # a dataset whose first episode was in flight
+            return arrays
         bounds = np.flatnonzero(np.r_[True, np.diff(ids) != 0])
         if not np.array_equal(ids[bounds], np.arange(len(bounds))):
             raise Lost(0, len(bounds) - len(np.unique(ids)), f"{out}: episode ids are not 0..n-1 once each")
