@@ -34,7 +34,9 @@ def main() -> None:
             parser.error(f"{p}: no such per-trial CSV")
     pd = paired_difference(args.a, args.b, args.scenes.split(","))
     if pd is None:
-        parser.error("fewer than 2 trials in common: not the same evaluation")
+        parser.error(
+            "fewer than 2 trials in common: not the same evaluation, or cells whose tasks were drawn another way"
+        )
     print(
         json.dumps(
             {

@@ -148,12 +148,19 @@ def test_paired_differences_pair_trials_by_scene_and_number(tmp_path):
             w.writeheader()
             w.writerows({"scene": "office", "trial": k, "success": o} for k, o in enumerate(outcomes))
 
+    def cell(path, **fields):
+        path.write_text(json.dumps({"results": [{"scene": "office", **fields}]}))
+
     trials(tmp_path / "a.csv", [True, False, False, True])
     trials(tmp_path / "b.csv", [True, True, True, True])
+    cell(tmp_path / "a.json", task_draw="per-env-streams")
+    cell(tmp_path / "b.json", causes={})  # written before task_draw, after per-env streams
     pd = paired_difference(tmp_path / "a.csv", tmp_path / "b.csv", ["office"])
     assert pd is not None and pd.trials == 4 and pd.changed == 2
     assert pd.diff == pytest.approx(0.5) and pd.se == pytest.approx((1 / 3) ** 0.5 / 2)
     assert paired_difference(tmp_path / "a.csv", tmp_path / "b.csv", ["combined"]) is None
+    cell(tmp_path / "b.json")  # older: its trial k is another task than a's
+    assert paired_difference(tmp_path / "a.csv", tmp_path / "b.csv", ["office"]) is None
 
 
 def test_the_table_names_every_failure_cause_and_older_cells_as_unknown(tmp_path):

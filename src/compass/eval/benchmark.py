@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from compass.eval.config import EvalCfg
+from compass.eval.config import TASK_DRAW, EvalCfg
 from compass.files import save_figure, write_atomic
 
 MODEL_ORDER = (
@@ -193,7 +193,8 @@ def write_benchmark(
     paired = paired_markdown(results_dir, scenes, embodiments)
     if paired:
         text += (
-            f"\nPaired differences on the same seeded trials (SR points ± paired SE, trials):\n\n{paired}\n"
+            f"\nPaired differences on the same seeded trials (SR points ± paired SE, trials; –: no trials "
+            f"in common, or cells whose tasks were drawn another way, as before per-env task streams):\n\n{paired}\n"
         )
     bar_plots(cells, scenes, embodiments, out_dir)
     for kind, comp in others.items():
@@ -387,13 +388,31 @@ def trial_outcomes(path: Path, scenes: set[str]) -> dict[tuple[str, str], bool]:
         }
 
 
+def _task_draw(csv_path: Path, scene: str) -> str | None:
+    """How a cell's tasks were drawn, from the result JSON beside its CSV (None: unknown).
+
+    Cells written before ``task_draw`` was recorded but with failure ``causes`` come from code
+    that already drew tasks per env (the causes came later); cells with neither are older.
+    """
+    path = csv_path.with_suffix(".json")
+    if not path.is_file():
+        return None
+    cell = result_cells(path).get(scene)
+    if cell is None:
+        return None
+    return cell.get("task_draw") or (TASK_DRAW if "causes" in cell else None)
+
+
 def paired_difference(a: Path, b: Path, scenes: list[str]) -> PairedDiff | None:
     """SR of B − SR of A on the same seeded trials; None without two trials in common.
 
-    Trial k of a cell is the same task for every policy (``compass.eval.evaluate.evaluate_scene``).
+    Trial k of a cell is the same task for every policy (``compass.eval.evaluate.evaluate_scene``)
+    when both cells drew their tasks the same way (``SceneResult.task_draw``, read from the
+    result JSON beside each CSV): families where either does not are left out.
     """
     if not (a.is_file() and b.is_file()):
         return None
+    scenes = [s for s in scenes if _task_draw(a, s) is not None and _task_draw(a, s) == _task_draw(b, s)]
     oa, ob = trial_outcomes(a, set(scenes)), trial_outcomes(b, set(scenes))
     keys = sorted(set(oa) & set(ob))
     if len(keys) < 2:

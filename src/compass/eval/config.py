@@ -68,3 +68,8 @@ class EvalCfg:
         unknown = sorted(set(self.references) - set(REFERENCES))
         if unknown:
             raise ValueError(f"eval references: 'teacher' or 'follower', got '{unknown[0]}'")
+
+
+TASK_DRAW = "per-env-streams"
+"""Each env draws its tasks from its own stream and counts its own share of the trials, so trial
+``k * n + i`` of a cell is the same task for every policy evaluated with the same seed and envs."""

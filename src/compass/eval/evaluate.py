@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from compass import threads
+from compass.eval.config import TASK_DRAW
 from compass.eval.failures import FailureProbe
 from compass.files import atomic_output
 from compass.policies.closed_loop import Policy
@@ -108,6 +109,9 @@ class SceneResult:
     """With the replanned route: mean replans per trial whose new path left the old one."""
     causes: dict[str, float] | None = None
     """Share of the trials per failure cause (``compass.eval.failures.CAUSES``), those > 0."""
+    task_draw: str = TASK_DRAW
+    """How this cell's tasks were drawn (``TASK_DRAW``); cells of older versions have none, and
+    their trials are not paired with any other's."""
 
 
 def weighted_travel_time(
@@ -242,6 +246,7 @@ def evaluate_scene(
         replans=_mean([r["replans"] for r in records]),
         route_flips=_mean([r["route_flips"] for r in records]),
         causes=cause_shares(records),
+        task_draw=TASK_DRAW,
     )
     return result, records
 

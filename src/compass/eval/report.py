@@ -32,9 +32,23 @@ LABELS = {
 
 
 def run_info(run: Path) -> dict[str, Any]:
-    """What the pipeline recorded about its run (``run_info.json``: preset, commit, machine)."""
+    """What the pipeline recorded about its run (``run_info.json``).
+
+    Its preset, commit, machine, and ``stage_commits``: the commit each stage last ran at.
+    """
     path = run / "run_info.json"
     return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _commits(info: dict[str, Any]) -> str:
+    """``commit `X``` or, where stages ran at several commits, which stages ran at which."""
+    stages: dict[str, str] = info.get("stage_commits") or {}
+    if len(set(stages.values())) <= 1:
+        return f"commit `{info.get('commit', 'unknown')}`"
+    groups: dict[str, list[str]] = {}
+    for stage, commit in stages.items():
+        groups.setdefault(commit, []).append(stage)
+    return "commits " + "; ".join(f"`{c}` ({', '.join(s)})" for c, s in groups.items())
 
 
 def _mean_wtt(cells: dict[str, dict[str, Any]], scenes: list[str]) -> float | None:
@@ -73,7 +87,7 @@ def _sections(run: Path, cfg: EvalCfg, robots: list[str]) -> tuple[str, str]:
     files = {robot: _cells(results, robot) for robot in robots}
     missing = [m for m in ROWS if not any(m in files[r] for r in robots)]
     lines = [
-        f"Preset `{info.get('preset', '?')}`, commit `{info.get('commit', 'unknown')}`, "
+        f"Preset `{info.get('preset', '?')}`, {_commits(info)}, "
         f"{info.get('machine', 'machine not recorded')}. Mean SR % ± SE over "
         f"{', '.join(scenes)}; {cfg.trials} trials per family ({cfg.reference_trials or cfg.trials} "
         "for the references). Task: the route "

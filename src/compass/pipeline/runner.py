@@ -6,6 +6,7 @@ import json
 import shutil
 import time
 from pathlib import Path
+from typing import Any
 
 from compass import threads
 from compass.config import ConfigError, changed_fields, load_yaml, save_yaml, to_dict
@@ -47,7 +48,8 @@ def run_pipeline(
     root.mkdir(parents=True, exist_ok=True)
     _warn_changed_config(cfg, root / "pipeline.yaml")
     save_yaml(cfg, root / "pipeline.yaml")
-    write_atomic(root / "run_info.json", json.dumps(_run_info(cfg), indent=2) + "\n")
+    info = _run_info(cfg, root / "run_info.json")
+    write_atomic(root / "run_info.json", json.dumps(info, indent=2) + "\n")
     timings = {}
     states: dict[str, str] = {}
 
@@ -83,6 +85,8 @@ def run_pipeline(
             raise
         timings[stage.name] = time.perf_counter() - t0
         note(stage.name, "ran")
+        info["stage_commits"][stage.name] = info["commit"]
+        write_atomic(root / "run_info.json", json.dumps(info, indent=2) + "\n")
         print(f"[{i + 1}/{len(STAGES)}] {stage.name}: finished in {timings[stage.name]:.0f} s")
         merge_json(root / "timings.json", {stage.name: round(timings[stage.name], 1)})  # the last run of each
     if timings:
@@ -108,10 +112,14 @@ def run_pipeline(
     return summary
 
 
-def _run_info(cfg: PipelineCfg) -> dict[str, str]:
-    """Preset, commit and machine of this call (``compass report`` prints them with the results)."""
+def _run_info(cfg: PipelineCfg, previous: Path) -> dict[str, Any]:
+    """Preset, commit and machine of this call, and each stage's last commit (``stage_commits``).
+
+    ``stage_commits`` is kept from ``previous``; ``compass report`` prints them with the results.
+    """
     import subprocess
 
+    stages = json.loads(previous.read_text()).get("stage_commits", {}) if previous.is_file() else {}
     here = Path(__file__).resolve().parent
     try:
         commit = subprocess.run(
@@ -119,7 +127,12 @@ def _run_info(cfg: PipelineCfg) -> dict[str, str]:
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit = ""
-    return {"preset": cfg.name, "commit": commit or "unknown", "machine": threads.machine_summary()}
+    return {
+        "preset": cfg.name,
+        "commit": commit or "unknown",
+        "machine": threads.machine_summary(),
+        "stage_commits": stages,
+    }
 
 
 def _warn_changed_config(cfg: PipelineCfg, path: Path) -> None:
