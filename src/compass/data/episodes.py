@@ -324,8 +324,11 @@ def _head_attrs(path: Path, doing: str) -> dict[str, Any]:
         ) from None
 
 
-def _check_segment(seg: Path, fields: Fields, config_hash: str) -> int:
-    """A committed segment's row count, after checking its config and fields are the dataset's."""
+def _check_segment(seg: Path, fields: Fields, config_hash: str, read: bool = False) -> Any:
+    """A committed segment's row count (``read``: its ``fields``' rows), checked first.
+
+    Its config and fields must be the dataset's; the file is opened once either way.
+    """
     try:
         with h5py.File(seg, "r") as f:
             if f.attrs.get("config_hash") != config_hash:
@@ -333,7 +336,7 @@ def _check_segment(seg: Path, fields: Fields, config_hash: str) -> int:
             for name, (shape, dtype) in fields.items():
                 if (problem := _field_problem(f, name, shape, dtype)) is not None:
                     raise DatasetError(f"{seg}: {problem}")
-            return int(f.attrs["frames"])
+            return {n: f[n][:] for n in fields} if read else int(f.attrs["frames"])
     except OSError as err:
         raise DatasetError(f"{seg}: unreadable ({err})") from None
 
@@ -432,9 +435,7 @@ def _read_segments(
             dropped.append(f"{missing} (missing)")
         expected = number + 1
         try:
-            _check_segment(seg, {n: spec[n] for n in names}, str(attrs.get("config_hash")))
-            with h5py.File(seg, "r") as f:
-                rows = {n: f[n][:] for n in names}
+            rows = _check_segment(seg, {n: spec[n] for n in names}, str(attrs.get("config_hash")), read=True)
         except (DatasetError, OSError) as err:
             why = err.args[0] if isinstance(err, DatasetError) else f"{seg}: unreadable ({err})"
             if not salvage:
