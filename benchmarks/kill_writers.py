@@ -52,6 +52,35 @@ def compass(*args: str) -> list[str]:
     return [sys.executable, "-m", "compass.cli", "--threads", "1", *args]
 
 
+def demos_cmd(out: Path, episodes: int) -> list[str]:
+    """Teacher demonstrations in the office, 4 envs."""
+    scene = ["--num-envs", "4", "--pool-size", "1", "--scene", "office"]
+    return compass("demos", "record", "--episodes", str(episodes), *scene, "--out", str(out))
+
+
+def il_cmd(data: Path, out: Path, steps: int) -> list[str]:
+    """A quick-preset base policy."""
+    return compass(
+        "train", "il", "--data", str(data), "--out", str(out), "--preset", "quick", "--steps", str(steps)
+    )
+
+
+def rl_cmd(base: Path, out: Path, iterations: int) -> list[str]:
+    """A quick-preset h1 specialist in the office."""
+    return compass(
+        "train", "rl", "--embodiment", "h1", "--base", str(base), "--out", str(out), "--preset", "quick",
+        "--iterations", str(iterations), "--scene", "office",
+    )  # fmt: skip
+
+
+def record_cmd(policy: Path, out: Path, episodes: int) -> list[str]:
+    """Specialist rollouts in the office, 3 envs."""
+    return compass(
+        "record", "--policy", str(policy), "--out", str(out), "--episodes", str(episodes),
+        "--num-envs", "3", "--scene", "office",
+    )  # fmt: skip
+
+
 def run(cmd: list[str], timeout: float = 900) -> float:
     """Run ``cmd`` to completion (raising on failure); its wall seconds."""
     t0 = time.perf_counter()
@@ -198,69 +227,28 @@ def writers(setup: Path) -> dict[str, Writer]:
     gen_state = _checkpoint_state(load_generalist)
     onnx_state = _file_state(onnx_check)
     lerobot_state = _file_state(lerobot_check)
-    tiny_demos = ["--num-envs", "4", "--pool-size", "1", "--scene", "office"]
     return {
         "demos": Writer(
             "demos",
-            lambda o: compass(
-                "demos", "record", "--episodes", str(DEMOS_EPISODES), *tiny_demos, "--out", str(o)
-            ),
+            lambda o: demos_cmd(o, DEMOS_EPISODES),
             demos_state,
             _dataset_complete(demos_state, DEMOS_EPISODES),
         ),
         "specialist": Writer(
             "specialist",
-            lambda o: compass(
-                "record",
-                "--policy",
-                str(setup / "rl"),
-                "--out",
-                str(o),
-                "--episodes",
-                str(SPECIALIST_EPISODES),
-                "--num-envs",
-                "3",
-                "--scene",
-                "office",
-            ),
+            lambda o: record_cmd(setup / "rl", o, SPECIALIST_EPISODES),
             spec_state,
             _dataset_complete(spec_state, SPECIALIST_EPISODES),
         ),
         "il": Writer(
             "il",
-            lambda o: compass(
-                "train",
-                "il",
-                "--data",
-                str(setup / "demos.h5"),
-                "--out",
-                str(o),
-                "--preset",
-                "quick",
-                "--steps",
-                str(IL_STEPS),
-            ),
+            lambda o: il_cmd(setup / "demos.h5", o, IL_STEPS),
             il_state,
             _checkpoint_complete(il_state, IL_STEPS),
         ),
         "rl": Writer(
             "rl",
-            lambda o: compass(
-                "train",
-                "rl",
-                "--embodiment",
-                "h1",
-                "--base",
-                str(setup / "il"),
-                "--out",
-                str(o),
-                "--preset",
-                "quick",
-                "--iterations",
-                str(RL_ITERATIONS),
-                "--scene",
-                "office",
-            ),
+            lambda o: rl_cmd(setup / "il", o, RL_ITERATIONS),
             rl_state,
             _checkpoint_complete(rl_state, RL_ITERATIONS),
         ),
@@ -306,61 +294,10 @@ def build_setup(setup: Path, steps: int) -> None:
     """
     setup.mkdir(parents=True, exist_ok=True)
     commands = [
-        compass(
-            "demos",
-            "record",
-            "--episodes",
-            "6",
-            "--num-envs",
-            "4",
-            "--pool-size",
-            "1",
-            "--scene",
-            "office",
-            "--out",
-            str(setup / "demos.h5"),
-        ),
-        compass(
-            "train",
-            "il",
-            "--data",
-            str(setup / "demos.h5"),
-            "--out",
-            str(setup / "il"),
-            "--preset",
-            "quick",
-            "--steps",
-            "20",
-        ),
-        compass(
-            "train",
-            "rl",
-            "--embodiment",
-            "h1",
-            "--base",
-            str(setup / "il"),
-            "--out",
-            str(setup / "rl"),
-            "--preset",
-            "quick",
-            "--iterations",
-            "1",
-            "--scene",
-            "office",
-        ),
-        compass(
-            "record",
-            "--policy",
-            str(setup / "rl"),
-            "--out",
-            str(setup / "data" / "h1.h5"),
-            "--episodes",
-            "3",
-            "--num-envs",
-            "3",
-            "--scene",
-            "office",
-        ),
+        demos_cmd(setup / "demos.h5", 6),
+        il_cmd(setup / "demos.h5", setup / "il", 20),
+        rl_cmd(setup / "il", setup / "rl", 1),
+        record_cmd(setup / "rl", setup / "data" / "h1.h5", 3),
     ]
     for cmd in commands[:steps]:
         run(cmd)

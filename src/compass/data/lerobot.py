@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from compass.data.demos import demo_route, load_demos
-from compass.data.episodes import DatasetError, EpisodeWriter, field_shape, remove_dataset
+from compass.data.episodes import DatasetError, EpisodeWriter, episode_bounds, field_shape, remove_dataset
 from compass.data.specialists import load_specialist_data
 from compass.interface import CONTROL_HZ, ROUTE_SEGMENTS
 from compass.sim.bodies import physical_features
@@ -138,24 +138,23 @@ def _load(src: Path) -> tuple[str, dict[str, np.ndarray], dict[str, Any], Featur
     return "demos", arrays, attrs, DEMO_FEATURES
 
 
-def episode_bounds(src: Path, episode: np.ndarray, done: np.ndarray) -> list[tuple[int, int]]:
-    """[start, end) rows of each episode, checked: ids 0, 1, ... in order, ``done`` on each last row."""
-    n = len(episode)
-    starts = np.flatnonzero(np.r_[True, np.diff(episode) != 0]) if n else np.zeros(0, np.int64)
-    ends = np.r_[starts[1:], n]
-    if n == 0:
+def checked_bounds(src: Path, episode: np.ndarray, done: np.ndarray) -> list[tuple[int, int]]:
+    """``episode_bounds``, checked: ids 0, 1, ... in order, ``done`` on each episode's last row."""
+    if len(episode) == 0:
         raise ExportError(f"{src}: holds no complete episode")
+    bounds = episode_bounds(episode)
+    starts = np.array([a for a, _ in bounds])
+    ends = np.array([b for _, b in bounds])
     ids = episode[starts]
     if not np.array_equal(ids, np.arange(len(starts))):
         k = int(np.flatnonzero(ids != np.arange(len(starts)))[0])
         raise ExportError(f"{src}: episode ids are not 0, 1, ... in order (row {starts[k]} has {ids[k]})")
-    ended = np.flatnonzero(done)
-    if not np.array_equal(ended, ends - 1):
+    if not np.array_equal(np.flatnonzero(done), ends - 1):
         k = int(np.flatnonzero(~done[ends - 1])[0]) if not done[ends - 1].all() else 0
         raise ExportError(
             f"{src}: episode {k} has mismatched lengths: its rows and its 'done' flags disagree"
         )
-    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+    return bounds
 
 
 def export_lerobot(
@@ -182,7 +181,7 @@ def export_lerobot(
         raise ExportError(f"{out}: holds {what} already; use another --out or --force")
     t0 = time.perf_counter()
     kind, arrays, attrs, features = _load(src)
-    bounds = episode_bounds(src, arrays["episode"], arrays["done"])
+    bounds = checked_bounds(src, arrays["episode"], arrays["done"])
     robot = str(attrs["embodiment"])
     embodiment = np.asarray(physical_features(get_embodiment(robot)), np.float32)
     route = demo_route(attrs) if kind == "demos" else None
@@ -504,7 +503,7 @@ def import_lerobot(src: str | Path, out: str | Path, force: bool = False) -> Pat
     arrays = {field: data[key] for key, (field, _, _) in SPECIALIST_FEATURES.items()}
     arrays["episode"] = data["episode_index"]
     arrays = {k: v.astype(fields[k][1]).reshape(len(v), *fields[k][0]) for k, v in arrays.items()}
-    bounds = episode_bounds(src, arrays["episode"], arrays["done"])
+    bounds = checked_bounds(src, arrays["episode"], arrays["done"])
     out.parent.mkdir(parents=True, exist_ok=True)
     remove_dataset(out)
     config_hash = str(attrs.pop("config_hash"))

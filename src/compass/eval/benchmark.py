@@ -388,19 +388,19 @@ def trial_outcomes(path: Path, scenes: set[str]) -> dict[tuple[str, str], bool]:
         }
 
 
-def _task_draw(csv_path: Path, scene: str) -> str | None:
-    """How a cell's tasks were drawn, from the result JSON beside its CSV (None: unknown).
+def _task_draws(csv_path: Path) -> dict[str, str | None]:
+    """How each family's tasks were drawn, from the result JSON beside a CSV (None: unknown).
 
     Cells written before ``task_draw`` was recorded but with failure ``causes`` come from code
     that already drew tasks per env (the causes came later); cells with neither are older.
     """
     path = csv_path.with_suffix(".json")
     if not path.is_file():
-        return None
-    cell = result_cells(path).get(scene)
-    if cell is None:
-        return None
-    return cell.get("task_draw") or (TASK_DRAW if "causes" in cell else None)
+        return {}
+    return {
+        scene: cell.get("task_draw") or (TASK_DRAW if "causes" in cell else None)
+        for scene, cell in result_cells(path).items()
+    }
 
 
 def paired_difference(a: Path, b: Path, scenes: list[str]) -> PairedDiff | None:
@@ -412,7 +412,8 @@ def paired_difference(a: Path, b: Path, scenes: list[str]) -> PairedDiff | None:
     """
     if not (a.is_file() and b.is_file()):
         return None
-    scenes = [s for s in scenes if _task_draw(a, s) is not None and _task_draw(a, s) == _task_draw(b, s)]
+    da, db = _task_draws(a), _task_draws(b)
+    scenes = [s for s in scenes if da.get(s) is not None and da.get(s) == db.get(s)]
     oa, ob = trial_outcomes(a, set(scenes)), trial_outcomes(b, set(scenes))
     keys = sorted(set(oa) & set(ob))
     if len(keys) < 2:
