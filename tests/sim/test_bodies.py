@@ -35,7 +35,9 @@ def _check_in_ranges(body: Embodiment) -> None:
             span = ranges[key]
             if key == "vy_max" and body.kind == "wheeled" and value > 0:
                 span = HOLONOMIC_VY  # a holonomic wheeled body
-            if key == "box_width":
+            if key == "box_width" and body.kind == "humanoid":
+                assert value >= body.footprint.length  # wider (shoulders) than deep
+            elif key == "box_width":
                 assert value <= body.footprint.length
             assert value in span, f"{body.name} ({body.kind}): {key} = {value} outside [{span.lo}, {span.hi}]"
         elif key.startswith("max_"):
@@ -80,8 +82,9 @@ def test_bodies_cover_their_ranges():
             margin = 0.1 * (span.hi - span.lo)
             assert seen.min() <= span.lo + margin, f"{kind}.{key}: lowest {seen.min()}"
             assert seen.max() >= span.hi - margin, f"{kind}.{key}: highest {seen.max()}"
-    shapes = {b.footprint.shape for b in bodies if b.kind == "wheeled"}
-    assert shapes == {"circle", "box"}
+    for kind in ("wheeled", "humanoid"):
+        assert {b.footprint.shape for b in bodies if b.kind == kind} == {"circle", "box"}, kind
+    assert {b.footprint.shape for b in bodies if b.kind == "quadruped"} == {"box"}
     assert any(b.limits.vy_max > 0 for b in bodies if b.kind == "wheeled")
 
 

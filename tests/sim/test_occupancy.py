@@ -100,10 +100,12 @@ def test_collision_terminates_with_penalty(tmp_path):
 
 
 def test_a_robot_wider_than_long_plans_with_its_half_width():
-    carter, h1 = get_embodiment("carter"), get_embodiment("h1")
+    carter, h1, digit = get_embodiment("carter"), get_embodiment("h1"), get_embodiment("digit")
     fp = carter.footprint  # longer than wide: the mean of its radii, as before
     assert traversal_radius(carter) == 0.5 * (fp.inscribed_radius + fp.circumscribed_radius) + 0.05
-    assert traversal_radius(h1) == h1.footprint.radius + 0.05
-    wide = dataclasses.replace(h1, footprint=Footprint("box", length=0.22, width=0.57))
+    assert traversal_radius(digit) == digit.footprint.radius + 0.05
+    assert h1.footprint == Footprint("box", length=0.22, width=0.57)
     # the mean of its radii (0.21 m) would route it through a 0.52 m gap; its width is 0.57 m
-    assert traversal_radius(wide, margin=0.0) == 0.285
+    assert traversal_radius(h1, margin=0.0) == 0.285
+    narrow = dataclasses.replace(h1, footprint=Footprint("box", length=0.57, width=0.22))
+    assert traversal_radius(narrow, margin=0.0) < 0.285

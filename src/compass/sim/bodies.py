@@ -76,6 +76,10 @@ BODY_RANGES: dict[str, dict[str, Span]] = {
     "humanoid": {
         "height": _s(1.0, 2.0),
         "circle_radius": _s(0.18, 0.36),
+        # a walking body seen from above: wider (shoulders, hips) than deep (chest to back);
+        # Unitree H1 is 0.57 x 0.22 m, G1 0.45 x 0.20 m
+        "box_length": _s(0.15, 0.32),
+        "box_width": _s(0.36, 0.75),
         "camera_height_frac": _s(0.6, 0.95),
         "camera_forward": _s(0.0, 0.2),
         "camera_pitch_deg": _s(5.0, 15.0),
@@ -122,12 +126,13 @@ BODY_RANGES: dict[str, dict[str, Span]] = {
     },
 }
 """Per kind, the interval each parameter is drawn from. Camera height is a fraction of the
-body height (a quadruped's head camera may sit above its back); a box footprint's width is
-drawn from ``[box_width.lo, min(box_width.hi, length)]`` (every ``box_width.lo`` <=
-``box_length.lo``); the camera's forward offset is cut to half the body's length."""
+body height (a quadruped's head camera may sit above its back). A wheeled or quadruped box is
+longer than it is wide: its width is drawn from ``[box_width.lo, min(box_width.hi, length)]``.
+A humanoid box is wider than it is long (``box_width.lo >= box_length.hi``): its width is
+drawn from the whole range. The camera's forward offset is cut to half the body's length."""
 
-WHEELED_BOX_SHARE = 0.5
-"""Share of wheeled bodies with a box footprint (the rest are round)."""
+BOX_SHARE = {"wheeled": 0.5, "humanoid": 0.75, "quadruped": 1.0}
+"""Per kind, the share of bodies with a box footprint (the rest are round)."""
 HOLONOMIC_SHARE = 0.3
 """Share of wheeled bodies that are holonomic (vy_max drawn from ``HOLONOMIC_VY``)."""
 HOLONOMIC_VY = _s(0.3, 1.0)
@@ -230,7 +235,7 @@ def _feature_bounds() -> tuple[np.ndarray, np.ndarray]:
 FEATURE_LO, FEATURE_HI = _feature_bounds()
 """Each feature's extent over ``BODY_RANGES`` (all kinds): the embedding's fixed normalisation."""
 
-FEATURE_NORM = "body-ranges-v1"
+FEATURE_NORM = "body-ranges-v2"
 """Names the normalisation above; a physical-embedding generalist stores it in its metadata
 and one trained with another normalisation is refused (change it with ``BODY_RANGES``)."""
 
@@ -330,13 +335,16 @@ def sample_body(rng: np.random.Generator, kind: str, name: str) -> Embodiment:
         raise ValueError(f"unknown body kind '{kind}' (known: {', '.join(KINDS)})")
     r = BODY_RANGES[kind]
     height = r["height"].draw(rng)
-    if kind == "humanoid" or (kind == "wheeled" and rng.random() >= WHEELED_BOX_SHARE):
+    share = BOX_SHARE[kind]
+    if share < 1.0 and rng.random() >= share:
         fp = Footprint("circle", radius=r["circle_radius"].draw(rng))
         length = 2 * fp.radius
     else:
         length = r["box_length"].draw(rng)
-        width = Span(r["box_width"].lo, min(r["box_width"].hi, length)).draw(rng)
-        fp = Footprint("box", length=length, width=width)
+        widths = r["box_width"]
+        if widths.lo < r["box_length"].hi:  # longer than wide: no wider than long
+            widths = Span(widths.lo, min(widths.hi, length))
+        fp = Footprint("box", length=length, width=widths.draw(rng))
     vy = r["vy_max"].draw(rng)
     if kind == "wheeled" and rng.random() < HOLONOMIC_SHARE:
         vy = HOLONOMIC_VY.draw(rng)

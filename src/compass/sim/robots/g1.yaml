@@ -2,7 +2,7 @@ name: g1
 kind: humanoid
 description: Unitree G1 (1.32 m); fits under 1.45 m rack shelves, laggy gait, can fall.
 height: 1.32
-footprint: {shape: circle, radius: 0.22}
+footprint: {shape: box, length: 0.20, width: 0.45}  # Unitree: 450 mm wide, 200 mm thick
 camera: {height: 1.20, forward: 0.10, pitch_deg: 10.0}
 limits: {vx_max: 0.8, vy_max: 0.4, wz_max: 1.0, vx_min: -0.3}
 locomotion:

@@ -2,7 +2,7 @@ name: h1
 kind: humanoid
 description: Unitree H1 (1.8 m); laggy gait, sways, falls on hard stops and fast turns.
 height: 1.80
-footprint: {shape: circle, radius: 0.30}
+footprint: {shape: box, length: 0.22, width: 0.57}  # Unitree: 570 mm wide, 220 mm thick
 camera: {height: 1.60, forward: 0.15, pitch_deg: 10.0}
 limits: {vx_max: 1.0, vy_max: 0.5, wz_max: 1.0, vx_min: -0.3}
 locomotion:
