@@ -35,10 +35,30 @@ def export_onnx(
 
 def write_onnx(step: BaseStep, info: dict[str, Any], out: str | Path, opset: int = OPSET) -> Path:
     """Trace ``step`` to ``out`` (atomically) and attach ``info`` as the ``compass`` metadata."""
+    return trace_onnx(step, example_inputs(info), list(STEP_OUTPUTS), info, out, opset)
+
+
+def export_estimator(
+    model: torch.nn.Module, out: str | Path, info: dict[str, Any], opset: int = OPSET
+) -> Path:
+    """A body estimator as ONNX: ``history`` (B, HISTORY, 6) -> ``features`` (B, estimated)."""
+    from compass.sim.estimation import HISTORY
+
+    return trace_onnx(model, {"history": torch.zeros(2, HISTORY, 6)}, ["features"], info, out, opset)
+
+
+def trace_onnx(
+    module: torch.nn.Module,
+    inputs: dict[str, torch.Tensor],
+    outputs: list[str],
+    info: dict[str, Any],
+    out: str | Path,
+    opset: int = OPSET,
+) -> Path:
+    """Trace ``module`` on ``inputs`` to ``out`` (atomically, dynamic batch) with ``info`` as metadata."""
     import onnx
 
     out = Path(out)
-    inputs = example_inputs(info)
     names = list(inputs)
     fastpath = torch.backends.mha.get_fastpath_enabled()
     torch.backends.mha.set_fastpath_enabled(False)  # the fused attention kernel has no ONNX symbolic
@@ -47,13 +67,13 @@ def write_onnx(step: BaseStep, info: dict[str, Any], out: str | Path, opset: int
             with torch.no_grad(), warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # tracer chatter about shape checks baked in as constants
                 torch.onnx.export(
-                    step,
+                    module,
                     tuple(inputs.values()),
                     str(tmp),
                     input_names=names,
-                    output_names=list(STEP_OUTPUTS),
+                    output_names=outputs,
                     opset_version=opset,
-                    dynamic_axes={n: {0: "batch"} for n in [*names, *STEP_OUTPUTS]},
+                    dynamic_axes={n: {0: "batch"} for n in [*names, *outputs]},
                     dynamo=False,
                 )
         finally:

@@ -167,3 +167,55 @@ def test_train_rl_on_a_comma_list_trains_one_policy_shared_by_those_robots(tiny_
     evaluate = ["eval", "--policy", str(out), "--embodiment", "digit", "--scenes", "office", "--trials", "1"]
     assert main([*evaluate, "--num-envs", "1", "--out", str(tmp_path / "e.json")]) == 0
     assert (tmp_path / "e.json").is_file()
+
+
+def test_eval_with_a_body_estimator_fills_in_what_the_robot_file_leaves_out(
+    tmp_path: Path, tiny_generalist_run: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    est = tmp_path / "est"
+    sets = ["--set", "bodies=6", "--set", "drives=4", "--set", "steps=20", "--set", "hidden=[32]"]
+    assert main(["train", "estimator", "--out", str(est), *sets]) == 0
+    assert {p.name for p in est.iterdir()} == {"estimator.pt", "estimator.onnx"}
+    robot = tmp_path / "walker.yaml"
+    robot.write_text(
+        "name: walker\nkind: humanoid\nheight: 1.5\nfootprint: {shape: circle, radius: 0.25}\n"
+        "camera: {height: 1.3, forward: 0.1, pitch_deg: 10}\nlimits: {vx_max: 0.8, vy_max: 0.3, wz_max: 1.0}\n"
+    )
+    capsys.readouterr()
+    out = tmp_path / "e.json"
+    evaluate = [
+        "eval",
+        "--policy",
+        str(tiny_generalist_run),
+        "--scenes",
+        "warehouse_single_rack",
+        "--trials",
+        "2",
+    ]
+    argv = [
+        *evaluate,
+        "--num-envs",
+        "2",
+        "--embodiment",
+        str(robot),
+        "--estimator",
+        str(est),
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "estimated" in printed
+    result = json.loads(out.read_text())
+    if "estimated" in result:  # an env drove the 3 s a reading needs
+        assert set(result["estimated"]) == {"lag_tau", "accel_limit", "command_delay_steps", "tracking_noise"}
+    builtin = [*evaluate, "--num-envs", "1", "--embodiment", "h1", "--estimator", str(est)]
+    assert main(builtin) == 2 and "states every field" in _only_error_line(capsys)
+    assert main(
+        [*builtin, "--estimate", "lag_tau,height"]
+    ) == 2 and "cannot estimate height" in _only_error_line(capsys)
+    assert main([*evaluate, "--estimate", "all"]) == 2 and "needs --estimator" in _only_error_line(capsys)
+    teacher = ["eval", "--policy", "teacher", "--scenes", "office", "--trials", "1", "--estimator", str(est)]
+    assert main([*teacher, "--estimate", "all"]) == 2 and "no embedding" in _only_error_line(capsys)

@@ -48,3 +48,34 @@ def test_the_estimator_reads_held_out_bodies_better_than_their_mean():
 def test_bad_estimator_config_is_refused():
     with pytest.raises(ValueError, match="bodies, drives, steps and batch_size"):
         EstimatorCfg(drives=0)
+
+
+def test_a_saved_estimator_loads_back_and_its_onnx_reads_the_same(tmp_path):
+    import json
+
+    import numpy as np
+    import onnxruntime as ort
+
+    from compass.models.body_estimator import load_estimator
+    from compass.train.body_estimator import save_estimator
+
+    cfg = EstimatorCfg(bodies=6, drives=4, steps=20, hidden=(32,))
+    model = train_estimator(cfg)
+    folder = save_estimator(model, cfg, tmp_path / "est")
+    loaded = load_estimator(folder)
+    x = dataset([get_embodiment("g1")], 5, seed=3)[0]
+    with torch.no_grad():
+        torch.testing.assert_close(loaded(x), model(x))
+        want = model(x).numpy()
+    session = ort.InferenceSession(str(folder / "estimator.onnx"), providers=["CPUExecutionProvider"])
+    (got,) = session.run(["features"], {"history": x.numpy()})
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    meta = json.loads(session.get_modelmeta().custom_metadata_map["compass"])
+    assert meta["kind"] == "body_estimator" and meta["features"] == list(ESTIMATED)
+    ckpt = torch.load(folder / "estimator.pt", weights_only=False)
+    ckpt["physical_norm"] = "body-ranges-v1"
+    torch.save(ckpt, tmp_path / "old.pt")
+    with pytest.raises(ValueError, match="train it again"):
+        load_estimator(tmp_path / "old.pt")
+    with pytest.raises(FileNotFoundError, match="compass train estimator"):
+        load_estimator(tmp_path / "none")

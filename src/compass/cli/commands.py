@@ -294,6 +294,18 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train_estimator(args: argparse.Namespace) -> int:
+    """``compass train estimator``: the body estimator on random bodies, saved with its ONNX."""
+    from compass.train.config import EstimatorCfg
+
+    cfg = override(EstimatorCfg(), args.set)
+    from compass.train.body_estimator import save_estimator, train_estimator
+
+    out = save_estimator(train_estimator(cfg), cfg, args.out)
+    print(f"trained a body estimator on {cfg.bodies} random bodies in {out} (estimator.pt, estimator.onnx)")
+    return 0
+
+
 def cmd_record(args: argparse.Namespace) -> int:
     """``compass record``: roll out a specialist for distillation (resumable)."""
     from compass.data.config import SpecialistRecordCfg
@@ -332,11 +344,18 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from compass.eval.evaluate import evaluate, format_table
     from compass.policies.closed_loop import policy_setup
 
-    name, factory, camera, trained_route = policy_setup(args.policy)
+    estimator, fields = _estimator_args(args)
+    name, factory, camera, trained_route = policy_setup(args.policy, estimator, fields)
     scenes = [s for s in args.scenes.split(",") if s]
     out = Path(args.out) if args.out else None
+    made: list = []
+
+    def keep(env):  # the policies, for their estimates
+        made.append(factory(env))
+        return made[-1]
+
     report = evaluate(
-        factory,
+        keep if estimator is not None else factory,
         name,
         args.embodiment,
         scenes,
@@ -349,9 +368,57 @@ def cmd_eval(args: argparse.Namespace) -> int:
         camera=camera,  # the one its models were trained with
     )
     print(format_table(report))
+    if estimator is not None:
+        _report_estimate(made, fields, out)
     if out is not None:
         print(f"wrote {out}")
     return 0
+
+
+def _estimator_args(args: argparse.Namespace) -> tuple:
+    """``--estimator`` loaded and the fields ``--estimate`` names (default: those the robot's file leaves out)."""
+    if args.estimator is None:
+        if args.estimate is not None:
+            raise ValueError("--estimate needs --estimator (a folder from `compass train estimator`)")
+        return None, ()
+    from compass.models.body_estimator import load_estimator
+    from compass.sim.estimation import ESTIMATED, check_fields, unstated
+
+    if args.estimate is None:
+        fields = unstated(args.embodiment)
+        if not fields:
+            raise ValueError(
+                f"{args.embodiment} states every field the estimator gives; name those to estimate "
+                f"with --estimate (comma list of {','.join(ESTIMATED)}, or all)"
+            )
+    else:
+        fields = (
+            ESTIMATED if args.estimate == "all" else check_fields([f for f in args.estimate.split(",") if f])
+        )
+    return load_estimator(args.estimator), fields
+
+
+def _report_estimate(policies: list, fields: tuple, out: Path | None) -> None:
+    """Print (and add to the result JSON) the mean estimate over the evaluation's envs, in units."""
+    import json
+
+    import numpy as np
+    import torch
+
+    from compass.models.body_estimator import to_units
+
+    readings = np.concatenate([p.online.estimate() for p in policies if p.online is not None])
+    seen = readings[~np.isnan(readings).any(axis=1)]
+    if not len(seen):
+        print("estimated: no env drove the 3 s a reading needs")
+        return
+    units = to_units(torch.from_numpy(seen.mean(0)).float())
+    est = {f: round(units[f], 3) for f in fields}
+    print(f"estimated ({len(seen)} envs): " + ", ".join(f"{k} {v:g}" for k, v in est.items()))
+    if out is not None:
+        data = json.loads(out.read_text())
+        data["estimated"] = est
+        out.write_text(json.dumps(data, indent=1) + "\n")
 
 
 def cmd_export(args: argparse.Namespace) -> int:

@@ -360,6 +360,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rl.set_defaults(handler=handlers.cmd_train_rl)
 
+    est = train_commands.add_parser(
+        "estimator",
+        help="a body estimator: a robot's lag, limits and noise from 3 s of commanded and executed velocity",
+    )
+    est.add_argument("--out", required=True, type=_out_dir, help="folder for estimator.pt and estimator.onnx")
+    est.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any EstimatorCfg field, e.g. --set bodies=768 --set steps=6000",
+    )
+    est.set_defaults(handler=handlers.cmd_train_estimator)
+
     rec = commands.add_parser("record", help="stage 3: roll out a specialist for distillation")
     rec.add_argument("--policy", required=True, help="specialist run folder")
     rec.add_argument(
@@ -423,6 +437,17 @@ def build_parser() -> argparse.ArgumentParser:
         type=_share,
         default=None,
         help="share of movable objects the building's map misses, in [0, 1] (0: true map; default: per family)",
+    )
+    ev.add_argument(
+        "--estimator",
+        default=None,
+        help="a body estimator folder (`compass train estimator`): a physical-e generalist reads its "
+        "estimate of the fields the robot file leaves out",
+    )
+    ev.add_argument(
+        "--estimate",
+        default=None,
+        help="with --estimator: comma list of fields to estimate, or all (default: those the robot file leaves out)",
     )
     ev.add_argument("--out", type=_out_file(".json"), default=None, help="write the JSON result file here")
     ev.set_defaults(handler=handlers.cmd_eval)

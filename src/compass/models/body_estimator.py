@@ -17,19 +17,29 @@ locomotion model.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
-from compass.sim.bodies import FEATURE_HI, FEATURE_LO, FEATURES, physical_features
+from compass.sim.bodies import FEATURE_HI, FEATURE_LO, FEATURE_NORM, physical_features
 from compass.sim.embodiments import Embodiment
+from compass.sim.estimation import ESTIMATED, HISTORY, INDEX
 
-ESTIMATED = ("vx_max", "vy_max", "wz_max", "lag_tau", "accel_limit", "command_delay_steps", "tracking_noise")
-"""The physical features the estimator predicts: those a body's velocity response shows."""
-INDEX = [FEATURES.index(f) for f in ESTIMATED]
-HISTORY = 30
-"""Control steps (0.1 s each) of commanded and executed velocity the estimator reads."""
+__all__ = [
+    "ESTIMATED",
+    "HISTORY",
+    "INDEX",
+    "BodyEstimator",
+    "estimate",
+    "load_estimator",
+    "targets",
+    "to_units",
+]
+
+CHECKPOINT = "estimator.pt"
+"""A trained estimator's file in its folder (``compass train estimator``; ONNX: ``estimator.onnx``)."""
 
 
 class BodyEstimator(nn.Module):
@@ -37,6 +47,7 @@ class BodyEstimator(nn.Module):
 
     def __init__(self, hidden: Sequence[int] = (256, 256)):
         super().__init__()
+        self.hidden = tuple(int(h) for h in hidden)
         layers: list[nn.Module] = []
         d = HISTORY * 6
         for h in hidden:
@@ -66,3 +77,25 @@ def to_units(features: torch.Tensor) -> dict[str, float]:
     lo, hi = FEATURE_LO[INDEX], FEATURE_HI[INDEX]
     raw = lo + features.numpy().astype(np.float64) * (hi - lo)
     return {f: float(v) for f, v in zip(ESTIMATED, raw, strict=True)}
+
+
+def load_estimator(path: str | Path) -> BodyEstimator:
+    """A trained estimator from its folder or ``estimator.pt``, refused in one line if it is not one.
+
+    One trained on another normalisation of the physical embedding (``FEATURE_NORM``) is refused.
+    """
+    p = Path(path)
+    f = p / CHECKPOINT if p.is_dir() else p
+    if not f.is_file():
+        raise FileNotFoundError(f"{p}: no body estimator here (train one with `compass train estimator`)")
+    ckpt = torch.load(f, map_location="cpu", weights_only=False)
+    if not isinstance(ckpt, dict) or ckpt.get("kind") != "body_estimator":
+        raise ValueError(f"{f}: not a body estimator checkpoint")
+    if ckpt.get("physical_norm") != FEATURE_NORM or tuple(ckpt.get("features", ())) != ESTIMATED:
+        raise ValueError(
+            f"{f}: trained for embedding {ckpt.get('physical_norm')!r} with features {ckpt.get('features')}, "
+            f"this version has {FEATURE_NORM!r}: train it again"
+        )
+    model = BodyEstimator(ckpt["hidden"])
+    model.load_state_dict(ckpt["state_dict"])
+    return model.eval()

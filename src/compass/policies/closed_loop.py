@@ -9,18 +9,20 @@ turns ``teacher``, ``follower`` or any run folder into a name and a per-env-batc
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Protocol
 
 import torch
 from tensordict import TensorDict
 
+from compass.models.body_estimator import BodyEstimator
 from compass.models.generalist import physical_embedding
 from compass.models.world_model import BaseNavigator, StepOutput, WorldState
 from compass.policies.compose import actor_input, compose, residual_input
 from compass.policies.loading import LoadedGeneralist, LoadedPolicy, Specialist, embedding_for, load
 from compass.sim.embodiments import Embodiment
 from compass.sim.env import NavVecEnv
+from compass.sim.estimation import OnlineEstimate
 from compass.sim.simcfg import CameraCfg
 from compass.teacher.controller import RouteFollower, Teacher
 
@@ -152,25 +154,60 @@ class SpecialistPolicy:
 
 
 class GeneralistPolicy:
-    """Frozen base + the distilled generalist on [p_hat, e]: the generalist's mean is the command."""
+    """Frozen base + the distilled generalist on [p_hat, e]: the generalist's mean is the command.
+
+    With ``estimator`` (a physical-embedding generalist only) the ``estimate`` fields of each
+    env's embedding are the body estimator's mean reading of the last 3 s of the generalist's
+    own commands and the executed velocity (``compass.sim.estimation.OnlineEstimate``), once
+    it has a full window; before, the declared ones.
+    """
 
     def __init__(
-        self, generalist: LoadedGeneralist, base: BaseNavigator, embodiment: Embodiment, num_envs: int
+        self,
+        generalist: LoadedGeneralist,
+        base: BaseNavigator,
+        embodiment: Embodiment,
+        num_envs: int,
+        estimator: BodyEstimator | None = None,
+        estimate: Sequence[str] = (),
     ):
         self.base = BasePolicy(base, num_envs)
         self.model = generalist.model
         self.embedding = embedding_for(embodiment, generalist.cfg.embedding, generalist.trained)
+        self.estimator = estimator
+        self.online: OnlineEstimate | None = None
+        if estimator is not None:
+            if generalist.cfg.embedding != "physical":
+                raise ValueError("only a physical-embedding generalist reads an estimated embedding")
+            self.online = OnlineEstimate(self.embedding.numpy(), estimate, num_envs)
+        self.last = torch.zeros(num_envs, 3)
+        """Each env's previous command as the generalist gave it (what the estimator reads)."""
 
     def reset(self, mask: torch.Tensor) -> None:
-        """Zero the base's state of envs whose episode (re)starts."""
+        """Zero the base's state of envs whose episode (re)starts (and the estimator's window)."""
         self.base.reset(mask)
+        self.last[mask] = 0.0
+        if self.online is not None:
+            self.online.restart(mask.numpy())
+
+    def _embedding(self, obs: Mapping[str, torch.Tensor], rows: torch.Tensor) -> torch.Tensor:
+        if self.online is None or self.estimator is None:
+            return self.embedding
+        ids = rows.numpy()
+        ready = self.online.push(self.last[rows].numpy(), obs["speed"][rows].numpy(), ids)
+        if len(ready):
+            self.online.add(self.estimator(torch.from_numpy(self.online.windows(ready))).numpy(), ready)
+        return torch.from_numpy(self.online.embedding(ids))
 
     @torch.no_grad()
     def act(self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None = None) -> torch.Tensor:
         """The generalist's mean command."""
+        n = self.base.state.h.shape[0]
         out = self.base.step(obs, ids)
-        mean, _ = self.model(_p_hat(out, obs, ids), self.embedding)
-        return _scatter(mean, ids, self.base.state.h.shape[0])
+        rows = torch.arange(n) if ids is None else ids
+        mean, _ = self.model(_p_hat(out, obs, ids), self._embedding(obs, rows))
+        self.last[rows] = mean
+        return _scatter(mean, ids, n)
 
 
 class TeacherPolicy:
@@ -197,32 +234,49 @@ def policy_factory(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy]]:
     return name, factory
 
 
-def policy_setup(spec: str) -> tuple[str, Callable[[NavVecEnv], Policy], CameraCfg | None, str]:
+def policy_setup(
+    spec: str, estimator: BodyEstimator | None = None, estimate: Sequence[str] = ()
+) -> tuple[str, Callable[[NavVecEnv], Policy], CameraCfg | None, str]:
     """``policy_factory``, the camera the run's models were trained with and their route kind.
 
     A specialist's camera as it recorded it, otherwise its base's image size; None for
     ``teacher`` and ``follower`` (any camera). The route kind is the one the models were
-    trained on (``LoadedPolicy.route``), ``REFERENCE_ROUTE`` for the references.
+    trained on (``LoadedPolicy.route``), ``REFERENCE_ROUTE`` for the references. ``estimator``
+    and ``estimate``: a physical-embedding generalist's estimated fields (``GeneralistPolicy``).
     """
+    if estimator is not None and spec in ("teacher", "follower"):
+        raise ValueError(f"{spec}: has no embedding to estimate (a physical-embedding generalist has)")
     if spec == "teacher":
         return "teacher", TeacherPolicy, None, REFERENCE_ROUTE
     if spec == "follower":
         return "follower", RouteFollower, None, REFERENCE_ROUTE
     loaded = load(spec, hint="a run folder, 'teacher' or 'follower'")
+    if estimator is not None and loaded.generalist is None:
+        raise ValueError(f"{spec}: a {loaded.kind} has no embedding to estimate (a generalist has)")
+    if (
+        estimator is not None
+        and loaded.generalist is not None
+        and loaded.generalist.cfg.embedding != "physical"
+    ):
+        raise ValueError(f"{spec}: only a physical-embedding generalist reads an estimated embedding")
     if loaded.specialist is not None:
         camera = loaded.specialist.camera
     else:
         camera = CameraCfg(loaded.base.cfg.image_height, loaded.base.cfg.image_width)
-    return loaded.name, loaded_factory(loaded), camera, loaded.route
+    return loaded.name, loaded_factory(loaded, estimator, estimate), camera, loaded.route
 
 
-def loaded_factory(loaded: LoadedPolicy) -> Callable[[NavVecEnv], Policy]:
+def loaded_factory(
+    loaded: LoadedPolicy, estimator: BodyEstimator | None = None, estimate: Sequence[str] = ()
+) -> Callable[[NavVecEnv], Policy]:
     """The factory of a policy for an env batch from an already loaded run folder."""
     if loaded.specialist is not None:
         specialist = loaded.specialist
         return lambda env: SpecialistPolicy(specialist, env.num_envs, embodiment=env.embodiment)
     if loaded.generalist is not None:
         generalist, base = loaded.generalist, loaded.base
-        return lambda env: GeneralistPolicy(generalist, base, env.embodiment, env.num_envs)
+        return lambda env: GeneralistPolicy(
+            generalist, base, env.embodiment, env.num_envs, estimator, estimate
+        )
     model = loaded.base
     return lambda env: BasePolicy(model, env.num_envs)

@@ -23,7 +23,9 @@ name               shape             dtype      meaning
 =================  ================  =========  ===============================================
 
 The graph's ``compass`` metadata entry (JSON) says what the model is: kind, embodiment,
-image size, state sizes, route layout, the embedding of the exported embodiment, units.
+image size, state sizes, route layout, the embedding of the exported embodiment, units; a
+generalist's also its embedding kind (``embedding_kind``, and ``physical_norm`` for a physical
+one), which an estimator (``Navigator(..., estimator=...)``) checks.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from compass.models.generalist import nearest_trained
 from compass.models.world_model import BaseNavigator, WorldState
 from compass.policies.compose import compose, residual_input
 from compass.policies.loading import embedding_for, load, trained_entry
+from compass.sim.bodies import FEATURE_NORM
 from compass.sim.embodiments import Embodiment, get_embodiment
 
 __all__ = [
@@ -175,7 +178,13 @@ def build_step(policy_dir: str | Path, embodiment: str | Path | None) -> tuple[B
         gen = loaded.generalist
         step = GeneralistStep(loaded.base, gen.model.eval())
         vector = embedding_for(emb, gen.cfg.embedding, gen.trained)
-        info = {"embedding": [float(v) for v in vector], "trained": gen.trained}
+        info = {
+            "embedding": [float(v) for v in vector],
+            "embedding_kind": gen.cfg.embedding,
+            "trained": gen.trained,
+        }
+        if gen.cfg.embedding == "physical":
+            info["physical_norm"] = FEATURE_NORM
         if gen.cfg.embedding == "onehot" and trained_entry(emb, gen.trained) is None:
             info["onehot_slot"] = nearest_trained(emb, gen.trained)
     else:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 import numbers
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -14,7 +14,9 @@ from typing import Any
 import numpy as np
 
 from compass.interface import FORMAT, STEP_OUTPUTS
+from compass.sim.bodies import FEATURE_HI, FEATURE_LO
 from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.sim.estimation import ESTIMATED, INDEX, OnlineEstimate, unstated
 from compass.sim.route import advance, passed_end, path_segments, straight_route
 
 __all__ = ["FORMAT", "MAX_POSITION_M", "Command", "ModelInfo", "Navigator", "Status", "straight_route"]
@@ -169,6 +171,12 @@ class Navigator:
     The route the model sees is the straight line to the goal, or, after ``set_route``, a
     global planner's path cut into robot-frame segments exactly as the simulator does
     (``compass.sim.route``).
+
+    ``estimator`` (an ``estimator.onnx`` from ``compass train estimator``; a physical-embedding
+    generalist only): the ``estimate`` fields of the embedding (default: those the robot's
+    file leaves out) become the estimator's mean reading of the last 3 s of commands and
+    measured velocity, once 3 s have been driven (``compass.sim.estimation.OnlineEstimate``,
+    as in the evaluation). ``estimated`` gives the current values in their units.
     """
 
     def __init__(
@@ -182,6 +190,8 @@ class Navigator:
         max_age_s: float = 0.5,
         goal_tolerance: float | None = None,
         max_jump_s: float = 60.0,
+        estimator: str | Path | None = None,
+        estimate: Sequence[str] | None = None,
     ):
         import onnxruntime as ort
 
@@ -229,16 +239,61 @@ class Navigator:
         """Without a route: where the straight line to the goal started (the first pose after it came)."""
         self.line_ended = False
         """Without a route: the robot has passed the goal (``passed_end``, latched as in the simulator)."""
+        self.online: OnlineEstimate | None = None
+        self.estimator = None
+        if estimator is not None:
+            self._load_estimator(Path(estimator), path, embodiment, estimate, ort, opts)
+        self.last_action = np.zeros((1, 3), dtype=np.float32)
         self.reset()
 
-    def reset(self) -> None:
-        """Forget the recurrent state, the previous command and the last timestamp."""
+    def _load_estimator(
+        self, file: Path, model: Path, robot: object, estimate: Sequence[str] | None, ort: Any, opts: Any
+    ) -> None:
+        if self.info.extra.get("embedding_kind") != "physical":
+            raise ValueError(
+                f"{model}: only a physical-embedding generalist reads an estimated embedding "
+                "(re-export one with this version if it is one)"
+            )
+        if not file.is_file():
+            raise FileNotFoundError(f"{file}: no such estimator (train one with `compass train estimator`)")
+        self.estimator = ort.InferenceSession(str(file), opts, providers=["CPUExecutionProvider"])
+        meta = json.loads(self.estimator.get_modelmeta().custom_metadata_map.get("compass", "{}"))
+        if meta.get("kind") != "body_estimator" or tuple(meta.get("features", ())) != ESTIMATED:
+            raise ValueError(
+                f"{file}: not a body estimator of this version (train one with `compass train estimator`)"
+            )
+        if meta.get("physical_norm") != self.info.extra.get("physical_norm", meta.get("physical_norm")):
+            raise ValueError(f"{file}: estimates another normalisation of the embedding than {model}'s")
+        if estimate is None:
+            estimate = unstated(robot) if isinstance(robot, (str, Path)) else ()
+        assert self.info.embedding is not None
+        self.online = OnlineEstimate(self.info.embedding, estimate)
+
+    @property
+    def estimated(self) -> dict[str, float]:
+        """The estimated fields' current values in their units (empty before the first reading)."""
+        if self.online is None or not self.online.count[0]:
+            return {}
+        feats = self.online.embedding()[0][INDEX]
+        lo, hi = FEATURE_LO[INDEX], FEATURE_HI[INDEX]
+        units = lo + feats.astype(np.float64) * (hi - lo)
+        return {f: float(units[i]) for i, f in enumerate(ESTIMATED) if f in self.online.fields}
+
+    def reset(self, estimate_window: bool = True) -> None:
+        """Forget the recurrent state, the previous command and the last timestamp.
+
+        With an estimator, also the window of velocities it reads (not its readings so far),
+        unless ``estimate_window`` is False (a new goal: the robot drove on without a gap).
+        """
         self.h = np.zeros((1, self.info.deter_dim), dtype=np.float32)
         self.z = np.zeros((1, self.info.stoch_dim), dtype=np.float32)
         self.prev_action = np.zeros((1, 3), dtype=np.float32)
         self.last_stamp: float | None = None
         self._jumped: float | None = None
         """A refused stamp far ahead of ``last_stamp``, kept to confirm a real pause."""
+        if self.online is not None and estimate_window:
+            self.online.restart(np.ones(1, dtype=bool))
+            self.last_action[:] = 0.0
 
     def set_goal(self, pose: Any) -> None:
         """New goal (x m, y m, yaw rad) in the robot pose's frame; resets the recurrent state.
@@ -246,7 +301,7 @@ class Navigator:
         An invalid goal clears the current one (the robot stops) and raises ``ValueError``.
         """
         goal, reason = _vector(pose, "goal", MAX_POSITION_M)
-        self.reset()
+        self.reset(estimate_window=False)
         self.clear_route()  # a new goal needs a new plan
         if goal is None:
             self.goal = None
@@ -391,7 +446,13 @@ class Navigator:
             "h": self.h,
             "z": self.z,
         }
-        if self.info.embedding is not None:
+        if self.online is not None and self.estimator is not None:
+            ready = self.online.push(self.last_action, vel.astype(np.float32)[None])
+            if len(ready):
+                (reading,) = self.estimator.run(["features"], {"history": self.online.windows(ready)})
+                self.online.add(reading, ready)
+            feeds["embedding"] = self.online.embedding()
+        elif self.info.embedding is not None:
             feeds["embedding"] = np.asarray([self.info.embedding], dtype=np.float32)
         action, h, z = self.session.run(
             list(STEP_OUTPUTS), {k: v for k, v in feeds.items() if k in self.input_names}
@@ -401,6 +462,7 @@ class Navigator:
             return self._stop(Status.MODEL_ERROR, "model output is not finite; state reset")
         self.h, self.z, self.last_stamp = h, z, t
         self._jumped = None
+        self.last_action = np.asarray(action[:1], dtype=np.float32).copy()
         command = np.clip(action[0], self.low, self.high).astype(np.float32)
         if self.goal_tolerance is not None and distance < self.goal_tolerance:
             return self._stop(Status.GOAL_REACHED, f"goal reached ({distance:.2f} m)")

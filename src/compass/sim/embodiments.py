@@ -254,7 +254,8 @@ def get_embodiment(name_or_path: str | Path) -> Embodiment:
 _WARNED: set[str] = set()
 
 
-def _stated(data: object, field: str) -> bool:
+def stated(data: object, field: str) -> bool:
+    """Whether parsed robot YAML gives ``field`` (dotted, e.g. ``locomotion.lag_tau``)."""
     for part in field.split("."):
         if not isinstance(data, dict) or part not in data:
             return False
@@ -270,7 +271,7 @@ def _check_ranges(emb: Embodiment, data: object, where: str) -> None:
     """
     from compass.sim.bodies import ALLOW_OUTSIDE_ENV, outside_ranges  # bodies imports this module
 
-    bad = outside_ranges(emb, lambda field: _stated(data, field))
+    bad = outside_ranges(emb, lambda field: stated(data, field))
     if not bad:
         return
     more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""

@@ -8,13 +8,17 @@ would, so the limits show where the executed velocity saturates.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
+from pathlib import Path
 
 import torch
 
-from compass.interface import CONTROL_HZ
-from compass.models.body_estimator import HISTORY, BodyEstimator, targets
-from compass.sim.bodies import sample_bodies
+from compass.export import export_estimator
+from compass.files import atomic_output
+from compass.interface import CONTROL_HZ, FORMAT
+from compass.models.body_estimator import CHECKPOINT, ESTIMATED, HISTORY, BodyEstimator, targets
+from compass.sim.bodies import FEATURE_NORM, sample_bodies
 from compass.sim.embodiments import Embodiment
 from compass.sim.locomotion import LocomotionModel
 from compass.train.config import EstimatorCfg
@@ -72,3 +76,21 @@ def train_estimator(cfg: EstimatorCfg, bodies: Sequence[Embodiment] | None = Non
         loss.backward()
         opt.step()
     return model.eval()
+
+
+def save_estimator(model: BodyEstimator, cfg: EstimatorCfg, folder: str | Path) -> Path:
+    """``<folder>/estimator.pt`` (``load_estimator``) and ``estimator.onnx`` (``Navigator``)."""
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    info = {
+        "format": FORMAT,
+        "kind": "body_estimator",
+        "features": list(ESTIMATED),
+        "history": HISTORY,
+        "physical_norm": FEATURE_NORM,
+    }
+    ckpt = {**info, "hidden": model.hidden, "cfg": dataclasses.asdict(cfg), "state_dict": model.state_dict()}
+    with atomic_output(out / CHECKPOINT) as tmp:
+        torch.save(ckpt, tmp)
+    export_estimator(model, out / "estimator.onnx", info)
+    return out
