@@ -17,6 +17,7 @@ from compass.config import ConfigError, override
 from compass.sim.simcfg import CameraCfg, SimCfg
 
 if TYPE_CHECKING:
+    from compass.policies.closed_loop import KeptPolicies
     from compass.sim.env import NavVecEnv
 
 
@@ -342,20 +343,15 @@ def cmd_distill(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     """``compass eval``: closed-loop SR / WTT per scene family, JSON result file."""
     from compass.eval.evaluate import evaluate, format_table
-    from compass.policies.closed_loop import policy_setup
+    from compass.policies.closed_loop import KeptPolicies, policy_setup
 
     estimator, fields = _estimator_args(args)
     name, factory, camera, trained_route = policy_setup(args.policy, estimator, fields)
     scenes = [s for s in args.scenes.split(",") if s]
     out = Path(args.out) if args.out else None
-    made: list = []
-
-    def keep(env):  # the policies, for their estimates
-        made.append(factory(env))
-        return made[-1]
-
+    kept = KeptPolicies(factory)  # the policies, for their estimates
     report = evaluate(
-        keep if estimator is not None else factory,
+        kept.make,
         name,
         args.embodiment,
         scenes,
@@ -369,7 +365,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     )
     print(format_table(report))
     if estimator is not None:
-        _report_estimate(made, fields, out)
+        _report_estimate(kept, out)
     if out is not None:
         print(f"wrote {out}")
     return 0
@@ -398,23 +394,18 @@ def _estimator_args(args: argparse.Namespace) -> tuple:
     return load_estimator(args.estimator), fields
 
 
-def _report_estimate(policies: list, fields: tuple, out: Path | None) -> None:
+def _report_estimate(kept: KeptPolicies, out: Path | None) -> None:
     """Print (and add to the result JSON) the mean estimate over the evaluation's envs, in units."""
     import json
 
-    import numpy as np
-    import torch
+    from compass.sim.estimation import mean_reading
 
-    from compass.models.body_estimator import to_units
-
-    readings = np.concatenate([p.online.estimate() for p in policies if p.online is not None])
-    seen = readings[~np.isnan(readings).any(axis=1)]
-    if not len(seen):
+    n, est = mean_reading(kept.estimates())
+    if not n:
         print("estimated: no env drove the 3 s a reading needs")
         return
-    units = to_units(torch.from_numpy(seen.mean(0)).float())
-    est = {f: round(units[f], 3) for f in fields}
-    print(f"estimated ({len(seen)} envs): " + ", ".join(f"{k} {v:g}" for k, v in est.items()))
+    est = {f: round(v, 3) for f, v in est.items()}
+    print(f"estimated ({n} envs): " + ", ".join(f"{k} {v:g}" for k, v in est.items()))
     if out is not None:
         data = json.loads(out.read_text())
         data["estimated"] = est

@@ -157,6 +157,17 @@ def _add_env_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--width", type=_count(8), default=96, help="camera image width, pixels")
 
 
+def _add_set(parser: argparse.ArgumentParser, cfg: str, example: str) -> None:
+    """``--set KEY=VALUE`` (repeatable): override a field of the command's ``cfg``."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"override any {cfg} field, e.g. {example}",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``compass`` argument parser with its sub-commands."""
     parser = Parser(prog="compass", description="COMPASS cross-embodiment navigation, CPU first")
@@ -351,13 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="route in training: replanned on the building's map plus what the robot senses (default), "
         "planned once on that map, on the true map, or the paper's straight line",
     )
-    rl.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override any ResidualPPOCfg field, e.g. --set learning_rate=3e-4 --set schedule=fixed",
-    )
+    _add_set(rl, "ResidualPPOCfg", "--set learning_rate=3e-4 --set schedule=fixed")
     rl.set_defaults(handler=handlers.cmd_train_rl)
 
     est = train_commands.add_parser(
@@ -365,13 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a body estimator: a robot's lag, limits and noise from 3 s of commanded and executed velocity",
     )
     est.add_argument("--out", required=True, type=_out_dir, help="folder for estimator.pt and estimator.onnx")
-    est.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override any EstimatorCfg field, e.g. --set bodies=768 --set steps=6000",
-    )
+    _add_set(est, "EstimatorCfg", "--set bodies=768 --set steps=6000")
     est.set_defaults(handler=handlers.cmd_train_estimator)
 
     rec = commands.add_parser("record", help="stage 3: roll out a specialist for distillation")

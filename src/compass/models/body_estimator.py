@@ -19,13 +19,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
 import torch
 from torch import nn
 
-from compass.sim.bodies import FEATURE_HI, FEATURE_LO, FEATURE_NORM, physical_features
+from compass.sim.bodies import FEATURE_NORM, physical_features
 from compass.sim.embodiments import Embodiment
-from compass.sim.estimation import ESTIMATED, HISTORY, INDEX
+from compass.sim.estimation import ESTIMATED, HISTORY, INDEX, in_units
 
 __all__ = [
     "ESTIMATED",
@@ -74,9 +73,7 @@ def estimate(model: BodyEstimator, history: torch.Tensor) -> torch.Tensor:
 
 def to_units(features: torch.Tensor) -> dict[str, float]:
     """Normalised ESTIMATED features (len(ESTIMATED),) -> each field in its own units."""
-    lo, hi = FEATURE_LO[INDEX], FEATURE_HI[INDEX]
-    raw = lo + features.numpy().astype(np.float64) * (hi - lo)
-    return {f: float(v) for f, v in zip(ESTIMATED, raw, strict=True)}
+    return in_units(features.numpy())
 
 
 def load_estimator(path: str | Path) -> BodyEstimator:

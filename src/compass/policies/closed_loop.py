@@ -224,6 +224,23 @@ class TeacherPolicy:
         return self.teacher.act()
 
 
+class KeptPolicies:
+    """A policy factory that keeps what it makes (to read their body estimates afterwards)."""
+
+    def __init__(self, factory: Callable[[NavVecEnv], Policy]):
+        self.factory = factory
+        self.policies: list[Policy] = []
+
+    def make(self, env: NavVecEnv) -> Policy:
+        """``factory(env)``, kept in ``policies``."""
+        self.policies.append(self.factory(env))
+        return self.policies[-1]
+
+    def estimates(self) -> list[OnlineEstimate]:
+        """The online estimates of the kept policies that have one (``GeneralistPolicy.online``)."""
+        return [e for p in self.policies if (e := getattr(p, "online", None)) is not None]
+
+
 REFERENCE_ROUTE = "replanned"
 """The route kind the reference policies (teacher, follower) are evaluated on by default."""
 

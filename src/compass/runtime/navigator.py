@@ -14,9 +14,8 @@ from typing import Any
 import numpy as np
 
 from compass.interface import FORMAT, STEP_OUTPUTS
-from compass.sim.bodies import FEATURE_HI, FEATURE_LO
 from compass.sim.embodiments import Embodiment, get_embodiment
-from compass.sim.estimation import ESTIMATED, INDEX, OnlineEstimate, unstated
+from compass.sim.estimation import ESTIMATED, OnlineEstimate, mean_reading, unstated
 from compass.sim.route import advance, passed_end, path_segments, straight_route
 
 __all__ = ["FORMAT", "MAX_POSITION_M", "Command", "ModelInfo", "Navigator", "Status", "straight_route"]
@@ -272,12 +271,7 @@ class Navigator:
     @property
     def estimated(self) -> dict[str, float]:
         """The estimated fields' current values in their units (empty before the first reading)."""
-        if self.online is None or not self.online.count[0]:
-            return {}
-        feats = self.online.embedding()[0][INDEX]
-        lo, hi = FEATURE_LO[INDEX], FEATURE_HI[INDEX]
-        units = lo + feats.astype(np.float64) * (hi - lo)
-        return {f: float(units[i]) for i, f in enumerate(ESTIMATED) if f in self.online.fields}
+        return {} if self.online is None else mean_reading([self.online])[1]
 
     def reset(self, estimate_window: bool = True) -> None:
         """Forget the recurrent state, the previous command and the last timestamp.

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from compass.config import load_yaml
-from compass.sim.bodies import FEATURES, PARAMETER_FIELDS
+from compass.sim.bodies import FEATURE_HI, FEATURE_LO, FEATURES, PARAMETER_FIELDS
 from compass.sim.embodiments import stated
 
 ESTIMATED = ("vx_max", "vy_max", "wz_max", "lag_tau", "accel_limit", "command_delay_steps", "tracking_noise")
@@ -45,6 +45,13 @@ def unstated(robot: str | Path) -> tuple[str, ...]:
         return ()
     data = load_yaml(text)
     return tuple(f for f in ESTIMATED if not stated(data, PARAMETER_FIELDS[f]))
+
+
+def in_units(features: np.ndarray | Sequence[float]) -> dict[str, float]:
+    """Normalised ``ESTIMATED`` features (len(ESTIMATED),) -> each field in its own units."""
+    lo, hi = FEATURE_LO[INDEX], FEATURE_HI[INDEX]
+    raw = lo + np.asarray(features, dtype=np.float64) * (hi - lo)
+    return {f: float(v) for f, v in zip(ESTIMATED, raw, strict=True)}
 
 
 def check_fields(fields: Sequence[str]) -> tuple[str, ...]:
@@ -123,3 +130,17 @@ class OnlineEstimate:
             cols = out[:, self.columns]
             out[:, self.columns] = np.where(seen[:, None], mean, cols).astype(np.float32)
         return out
+
+
+def mean_reading(estimates: Sequence[OnlineEstimate]) -> tuple[int, dict[str, float]]:
+    """How many robots of ``estimates`` have a reading, and the mean of their estimates in units.
+
+    Only the fields the estimates fill in; (0, {}) when no robot has driven a full window.
+    """
+    rows = [e.estimate() for e in estimates]
+    readings = np.concatenate(rows) if rows else np.zeros((0, len(ESTIMATED)))
+    seen = readings[~np.isnan(readings).any(axis=1)]
+    if not len(seen):
+        return 0, {}
+    units = in_units(seen.mean(axis=0))
+    return len(seen), {f: units[f] for f in estimates[0].fields}
