@@ -9,7 +9,7 @@ from compass.config import ConfigError
 from compass.data.config import RecordCfg, SpecialistRecordCfg
 from compass.eval.config import EvalCfg
 from compass.sim.simcfg import CameraCfg
-from compass.train.config import DistillCfg, ILCfg, ResidualPPOCfg
+from compass.train.config import DistillCfg, EstimatorCfg, ILCfg, ResidualPPOCfg
 
 BODY_POLICIES = ("specialists", "shared")
 """``ZeroShotCfg.body_policy`` values."""
@@ -62,6 +62,14 @@ class ZeroShotCfg:
     is half the env steps of 16 specialists of 30 iterations, in about the same wall time
     (one process instead of two). 480 recorded 3.8 points worse on the same bodies and lost
     H1's gain (README, "Twice the shared policy's PPO")."""
+
+    estimated: bool = True
+    """Also evaluate each left-out physical-e generalist of the largest count (every seed) on
+    the body estimator's running estimate of its robot's dynamic fields (``ESTIMATED``) instead
+    of the declared ones (``compass.eval.cells.Cell.estimator``), paired with the declared cell
+    in ``table.md``."""
+    estimator: EstimatorCfg = field(default_factory=EstimatorCfg)
+    """The body estimator those cells use, trained once into ``zero_shot/estimator``."""
 
     def __post_init__(self) -> None:
         if self.body_policy not in BODY_POLICIES:
@@ -146,7 +154,13 @@ PRESETS: dict[str, PipelineCfg] = {
         distill=DistillCfg(steps=50, batch_size=64),
         distill_ablations=("mse",),  # its 40-step base never reaches a goal: no data for "good"
         zero_shot_cfg=ZeroShotCfg(
-            bodies=(0, 1), iterations=1, shared_iterations=2, trials=2, scenes=("office",), seeds=(0, 1)
+            bodies=(0, 1),
+            iterations=1,
+            shared_iterations=2,
+            trials=2,
+            scenes=("office",),
+            seeds=(0, 1),
+            estimator=EstimatorCfg(bodies=6, drives=4, steps=20, hidden=(32,)),
         ),
     ),
     "standard": PipelineCfg(

@@ -119,3 +119,51 @@ def test_the_shared_residual_policy_gets_its_own_rows_beside_base_and_specialist
         tmp_path / "out2", SCENES, 100, [4], [ZeroShotRow("h1", row.base, row.specialist, row.generalists)]
     )
     assert "shared residual" not in plain.read_text()
+
+
+def test_the_estimated_embedding_is_paired_with_the_declared_one_seed_by_seed(tmp_path):
+    """Each seed's estimated cell against its declared cell on the same trials, averaged over seeds."""
+    import csv
+
+    def cell(name: str, outcomes: list[bool]) -> Path:
+        path = tmp_path / f"{name}.json"
+        n = len(outcomes) // 2
+        results = [
+            {
+                "scene": s,
+                "sr": sum(outcomes[i * n : (i + 1) * n]) / n,
+                "trials": n,
+                "task_draw": "per-env-streams",
+            }
+            for i, s in enumerate(SCENES)
+        ]
+        path.write_text(json.dumps({"policy": "x", "embodiment": "r", "results": results}))
+        with path.with_suffix(".csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["scene", "trial", "success"])
+            w.writeheader()
+            w.writerows(
+                {"scene": SCENES[k // n], "trial": k % n, "success": o} for k, o in enumerate(outcomes)
+            )
+        return path
+
+    t, f = True, False
+    row = ZeroShotRow(
+        "digit",
+        base=_result(tmp_path / "base.json", [0.5, 0.5]),
+        specialist=None,
+        generalists={
+            ("physical", 4): cell("d0", [t, t, f, f]),
+            ("onehot", 4): _result(tmp_path / "o.json", [0.5, 0.5]),
+        },
+        seeds={"physical": [cell("d0", [t, t, f, f]), cell("d1", [t, t, t, f])], "onehot": []},
+        estimated=[cell("e0", [t, f, f, f]), cell("e1", [t, t, t, f])],  # -1 trial of 4, then the same
+    )
+    table = write_zero_shot_report(tmp_path / "out", SCENES, 2, [4], [row]).read_text()
+    line = next(x for x in table.splitlines() if x.startswith("| digit | 62.5"))
+    assert "| -12.5 ± 12.5 | 1 | missed |" in line  # (-25 + 0) / 2; SE sqrt(0.25^2 + 0) / 2
+    records = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
+    est = next(x for x in records if x["model"] == "generalist-physical-estimated-seed-mean")
+    assert est["minus_declared"] == pytest.approx(-0.125) and est["mean_sr"] == pytest.approx(0.5)
+    row.estimated.pop()  # a seed without its estimated cell: no difference claimed
+    table = write_zero_shot_report(tmp_path / "out", SCENES, 2, [4], [row]).read_text()
+    assert "| – | – | – |" in next(x for x in table.splitlines() if x.startswith("| digit | 62.5"))

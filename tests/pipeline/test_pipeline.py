@@ -372,6 +372,15 @@ def test_the_zero_shot_stage_leaves_each_robot_out_of_its_own_generalist(run_cop
     table = (z / "table.md").read_text()
     assert "| h1 | " in table and "| digit | " in table and (z / "curve.png").stat().st_size > 0
     assert "shared residual" in table
+    # the largest count's physical-e generalists, every seed, also on the estimated embedding
+    assert {p.name for p in (z / "estimator").iterdir()} == {"estimator.pt", "estimator.onnx"}
+    for robot in ("h1", "digit"):
+        for seed in zs.seeds:
+            name = f"physical-n{n}-est{f'-s{seed}' if seed else ''}_{robot}.json"
+            report = json.loads((z / "results" / name).read_text())
+            assert [r["scene"] for r in report["results"]] == list(zs.scenes)
+            assert all("estimated" in r and "estimated_envs" in r for r in report["results"])
+    assert "estimated e" in table
     assert zero_shot_done(replace(CFG, zero_shot=True), root)  # a rerun skips the stage
     (z / "results" / "shared_digit.json").unlink()
     assert not zero_shot_done(replace(CFG, zero_shot=True), root)  # the shared policy's cells count

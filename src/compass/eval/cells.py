@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING, Any
 from compass.eval.config import EvalCfg
 from compass.eval.evaluate import SceneResult, evaluate_scene, format_table, write_report
 from compass.jobs import Job, Workers, run_jobs
-from compass.policies.closed_loop import Policy, policy_setup
+from compass.policies.closed_loop import KeptPolicies, Policy, policy_setup
+from compass.sim.estimation import ESTIMATED, mean_reading
 from compass.sim.simcfg import CameraCfg
 
 if TYPE_CHECKING:
@@ -39,6 +40,10 @@ class Cell:
     scenes: tuple[str, ...]
     route: str | None = None
     trials: int | None = None
+    estimator: Path | None = None
+    """A body estimator folder: a physical-e generalist drives on its estimate of every
+    dynamic field (``ESTIMATED``) instead of the declared ones (``GeneralistPolicy``), and each
+    scene's result gets the mean estimate (``estimated``, in units) and how many envs gave one."""
 
 
 def scenes_in(out: Path) -> set[str]:
@@ -88,14 +93,30 @@ def eval_scene_job(
     scene: str,
     route: str | None,
     trials: int,
+    estimator: Path | None = None,
 ) -> dict[str, Any]:
     """One evaluation job: ``policy_dir`` on ``embodiment`` in ``scene``; its result and trials.
 
-    ``route`` None: the policy's own route kind (the one it was trained on).
+    ``route`` None: the policy's own route kind (the one it was trained on). ``estimator``: see
+    ``Cell.estimator``.
     """
-    name, factory, _, own = policy_setup(str(policy_dir))
+    if estimator is None:
+        name, factory, _, own = policy_setup(str(policy_dir))
+    else:
+        name, made, own = _estimating_setup(policy_dir, estimator)
+        factory = made.make
     result, records = evaluate_preset_scene(factory, cfg, camera, embodiment, scene, trials, route or own)
-    return {"policy": name, "embodiment": embodiment, "result": asdict(result), "records": records}
+    part = asdict(result)
+    if estimator is not None:
+        part["estimated_envs"], part["estimated"] = mean_reading(made.estimates())
+    return {"policy": name, "embodiment": embodiment, "result": part, "records": records}
+
+
+def _estimating_setup(policy_dir: Path, estimator: Path) -> tuple[str, KeptPolicies, str]:
+    from compass.models.body_estimator import load_estimator
+
+    name, factory, _, own = policy_setup(str(policy_dir), load_estimator(estimator), ESTIMATED)
+    return name, KeptPolicies(factory), own
 
 
 def _merge_scene(cell: Cell, part: dict[str, Any]) -> bool:
@@ -137,7 +158,7 @@ def evaluate_cells(
                 continue
             route = cell.route or cfg.route
             trials = cell.trials or cfg.trials_for(scene)
-            args = (cfg, camera, cell.policy_dir, cell.embodiment, scene, route, trials)
+            args = (cfg, camera, cell.policy_dir, cell.embodiment, scene, route, trials, cell.estimator)
             jobs.append(Job(f"{cell.out.stem} {scene}", eval_scene_job, args))
             cell_of[id(jobs[-1])] = cell
     run_jobs(jobs, workers, on_result=lambda job, part: _merge_scene(cell_of[id(job)], part), stage=stage)

@@ -2,7 +2,8 @@
 
 ``write_zero_shot_report`` reads result files (``compass.eval.cells``) and writes
 ``table.md`` (mean SR ± standard error per robot and body count, the largest count's mean
-over distillation seeds, and the goals judged on that mean), ``results.json`` (the same
+over distillation seeds, the goals judged on that mean, and the estimated embedding beside
+the declared one), ``results.json`` (the same
 numbers) and ``curve.png`` (zero-shot SR against the number of random training bodies,
 physical vs one-hot embedding; one seed).
 """
@@ -22,7 +23,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from compass.eval.benchmark import MeanSR, mean_sr_se
+from compass.eval.benchmark import MeanSR, mean_sr_se, paired_difference
 from compass.files import save_figure, write_atomic
 
 KIND_LABELS = {"physical": "physical e", "onehot": "one-hot e (nearest slot)"}
@@ -43,6 +44,9 @@ class ZeroShotRow:
     shared: Path | None = None
     """With ``ZeroShotCfg.body_policy`` ``shared``: the residual policy shared by the random bodies,
     driving this robot itself (it saw none of the shipped robots)."""
+    estimated: list[Path] = field(default_factory=list)
+    """The physical-e generalists of ``seeds`` (same order) on the body estimator's estimated
+    embedding (``ZeroShotCfg.estimated``)."""
 
 
 Stat = Callable[[Path | None], MeanSR | None]
@@ -175,6 +179,53 @@ def _shared_lines(rows: list[ZeroShotRow], stat: Stat) -> list[str]:
     return lines
 
 
+def estimate_gap(row: ZeroShotRow, scenes: list[str]) -> tuple[float, float, int] | None:
+    """Estimated − declared embedding SR (a fraction), its SE and the trials that changed outcome.
+
+    The mean over distillation seeds of each seed's paired difference (same trials); its SE
+    combines the seeds' paired SEs as if independent. None unless every seed has both cells.
+    """
+    declared = row.seeds.get("physical", [])
+    if not row.estimated or len(declared) != len(row.estimated):
+        return None
+    pairs = zip(declared, row.estimated, strict=True)
+    diffs = [paired_difference(d.with_suffix(".csv"), e.with_suffix(".csv"), scenes) for d, e in pairs]
+    got = [d for d in diffs if d is not None]
+    if len(got) != len(diffs):
+        return None
+    k = len(got)
+    return sum(d.diff for d in got) / k, math.sqrt(sum(d.se**2 for d in got)) / k, sum(d.changed for d in got)
+
+
+def _estimate_lines(rows: list[ZeroShotRow], stat: Stat, scenes: list[str]) -> list[str]:
+    """The physical-e generalists on the estimated embedding beside the declared one."""
+    if all(not row.estimated for row in rows):
+        return []
+    k = max(len(row.estimated) for row in rows)
+    lines = [
+        "",
+        f"The physical-e generalists on the body estimator's running estimate of each robot's dynamic "
+        f"fields (speed limits, lag, acceleration, delay, noise) instead of the declared ones "
+        f"(mean over {k} distillation seeds; the difference paired trial by trial):",
+        "",
+        "| robot | declared e | estimated e | estimated − declared | trials changed | within 2 points |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        declared = seed_mean(row.seeds.get("physical", []), stat)
+        est = seed_mean(row.estimated, stat)
+        gap = estimate_gap(row, scenes)
+        if gap is None:
+            lines.append(f"| {row.robot} | {_cell(declared)} | {_cell(est)} | – | – | – |")
+            continue
+        diff, se, changed = gap
+        ok = "met" if diff >= -0.02 else "missed"
+        lines.append(
+            f"| {row.robot} | {_cell(declared)} | {_cell(est)} | {100 * diff:+.1f} ± {100 * se:.1f} | {changed} | {ok} |"
+        )
+    return lines
+
+
 def write_zero_shot_report(
     out_dir: Path, scenes: list[str], trials: int, counts: list[int], rows: list[ZeroShotRow]
 ) -> Path:
@@ -217,6 +268,15 @@ def write_zero_shot_report(
     lines += _seed_lines(rows, stat, max(counts))
     lines += _goal_lines(rows, stat, max(counts))
     lines += _shared_lines(rows, stat)
+    lines += _estimate_lines(rows, stat, scenes)
+    for row in rows:
+        if (gap := estimate_gap(row, scenes)) is not None and (
+            v := seed_mean(row.estimated, stat)
+        ) is not None:
+            records.append(
+                {"robot": row.robot, "model": "generalist-physical-estimated-seed-mean", "bodies": max(counts),
+                 "mean_sr": v.sr, "se": v.se, "minus_declared": gap[0], "minus_declared_se": gap[1]}
+            )  # fmt: skip
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(
         out_dir / "results.json",

@@ -13,28 +13,36 @@ evaluated on the robot it never saw; on the largest count, once per distillation
 base and own specialist (the main stages' result files); ``zero_shot/curve.png`` plots
 zero-shot SR against ``n``. Outputs under ``<root>/zero_shot``: ``bodies/*.yaml``,
 ``rl/shared`` (or ``rl/<body>``), ``data/<body>.h5``, ``gen/<robot>_n<n>_<embedding>[_s<seed>]``,
-``results/``, ``body_policy.txt``.
+``results/``, ``body_policy.txt``. With ``ZeroShotCfg.estimated`` the largest count's physical-e
+generalists are also evaluated on the body estimator's running estimate of every dynamic
+field (``estimator/``, results ``physical-n<n>-est[-s<seed>]``), paired with the declared
+embedding's cells in the table.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from compass.config import ConfigError
+import torch
+
+from compass.config import ConfigError, changed_fields
 from compass.data.specialists import record_specialist
 from compass.eval.benchmark import result_file
 from compass.eval.cells import Cell, cell_done, evaluate_cells
 from compass.eval.zero_shot import ZeroShotRow, write_zero_shot_report
 from compass.files import merge_json
 from compass.jobs import Job, Workers, run_jobs
+from compass.models.body_estimator import CHECKPOINT
 from compass.pipeline.stages import EMBEDDINGS, Stage, distill_job, eval_path, recorded, trained_to
 from compass.policies.runs import latest_checkpoint
 from compass.presets import PipelineCfg, ZeroShotCfg
 from compass.sim.bodies import sample_bodies, save_body
 from compass.sim.embodiments import Embodiment, builtin_embodiments, get_embodiment
 from compass.sim.simcfg import SHARED_EMBODIMENT
+from compass.train.body_estimator import save_estimator, train_estimator
 from compass.train.config import DistillCfg, ResidualPPOCfg
 from compass.train.residual_rl import check_resumable, train_residual
 
@@ -94,9 +102,9 @@ class LeftOut:
         """Its run folder."""
         return _dir(root) / "gen" / f"{self.robot}_n{self.n}_{self.kind}{self._suffix()}"
 
-    def result(self, root: Path) -> Path:
-        """Its result file (on ``robot``)."""
-        model = f"{self.kind}-n{self.n}{self._suffix().replace('_', '-')}"
+    def result(self, root: Path, estimated: bool = False) -> Path:
+        """Its result file (on ``robot``); ``estimated``: on the body estimator's embedding."""
+        model = f"{self.kind}-n{self.n}{'-est' if estimated else ''}{self._suffix().replace('_', '-')}"
         return result_file(_dir(root) / "results", model, self.robot)
 
 
@@ -116,6 +124,40 @@ def generalists(cfg: PipelineCfg) -> list[LeftOut]:
         for kind in EMBEDDINGS
         for seed in (zs.seeds if n == top else zs.seeds[:1])
     ]
+
+
+def on_estimate(cfg: PipelineCfg) -> list[LeftOut]:
+    """The generalists also evaluated on the estimated embedding (``ZeroShotCfg.estimated``).
+
+    The physical-e ones of the largest count, every seed.
+    """
+    if not cfg.zero_shot_cfg.estimated:
+        return []
+    top = max(cfg.zero_shot_cfg.bodies)
+    return [g for g in generalists(cfg) if g.kind == "physical" and g.n == top]
+
+
+def estimator_folder(root: Path) -> Path:
+    """The body estimator of the stage's estimated-embedding cells (``ZeroShotCfg.estimator``)."""
+    return _dir(root) / "estimator"
+
+
+def _estimator(cfg: PipelineCfg, root: Path) -> bool:
+    """Train the stage's body estimator once (whether it did), or refuse one of another config."""
+    if not on_estimate(cfg):
+        return False
+    folder, want = estimator_folder(root), dataclasses.asdict(cfg.zero_shot_cfg.estimator)
+    ckpt = folder / CHECKPOINT
+    if ckpt.is_file():
+        had = torch.load(ckpt, weights_only=True).get("cfg")
+        if had != want:
+            raise ConfigError(
+                f"{folder}: trained with another estimator config ({', '.join(changed_fields(had, want))}); "
+                "delete it to train it again, or give this config its own --root"
+            )
+        return False
+    save_estimator(train_estimator(cfg.zero_shot_cfg.estimator), cfg.zero_shot_cfg.estimator, folder)
+    return True
 
 
 def distill_cfg(cfg: PipelineCfg, g: LeftOut) -> DistillCfg:
@@ -151,6 +193,17 @@ def _has_shared(cfg: PipelineCfg) -> bool:
 def _cells(cfg: PipelineCfg, root: Path) -> list[Cell]:
     scenes, trials = _scenes(cfg), cfg.zero_shot_cfg.trials
     cells = [Cell(g.folder(root), g.robot, g.result(root), scenes, trials=trials) for g in generalists(cfg)]
+    cells += [
+        Cell(
+            g.folder(root),
+            g.robot,
+            g.result(root, True),
+            scenes,
+            trials=trials,
+            estimator=estimator_folder(root),
+        )
+        for g in on_estimate(cfg)
+    ]
     if _has_shared(cfg):
         shared = shared_folder(root)
         cells += [
@@ -275,6 +328,7 @@ def run_zero_shot(cfg: PipelineCfg, root: Path, workers: Workers) -> None:
     ]
     run_jobs(jobs, workers, stage="zero_shot distill")
     clock.lap("distill", len(jobs), "generalist(s)")
+    clock.lap("estimator", int(_estimator(cfg, root)), "body estimator")
     cells = [c for c in _cells(cfg, root) if not cell_done(c.out, c.scenes)]
     evaluate_cells(cells, cfg.eval, cfg.camera, workers, "zero_shot eval")
     clock.lap("eval", len(cells), "left-out cell(s)")  # with a shared body policy: its own cells too
@@ -297,6 +351,7 @@ def _write_report(cfg: PipelineCfg, root: Path) -> Path:
                 for kind in EMBEDDINGS
             },
             shared=shared_result(root, robot) if _has_shared(cfg) else None,
+            estimated=[g.result(root, True) for g in on_estimate(cfg) if g.robot == robot],
         )
         for robot in left_out_robots(cfg)
     ]
