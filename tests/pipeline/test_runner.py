@@ -58,3 +58,22 @@ def test_a_changed_config_is_named_before_finished_stages_are_skipped(
     assert "rl.entropy_coef: 0.01 -> 0.0" in out and "--force STAGE" in out
     runner.run_pipeline(changed, tmp_path)
     assert "differs" not in capsys.readouterr().out  # the file now holds the new config
+
+
+def test_the_recorded_commit_says_when_the_code_that_ran_was_not_committed(tmp_path):
+    import subprocess
+
+    from compass.pipeline.runner import source_commit
+
+    assert source_commit(tmp_path) == "unknown"  # not a git checkout
+    git = ["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    (tmp_path / "a.py").write_text("x = 1\n")
+    subprocess.run([*git, "add", "a.py"], check=True)
+    subprocess.run([*git, "commit", "-q", "-m", "a"], check=True)
+    clean = source_commit(tmp_path)
+    assert clean and "+" not in clean and clean != "unknown"
+    (tmp_path / "new.py").write_text("")  # untracked files are not the code that ran
+    assert source_commit(tmp_path) == clean
+    (tmp_path / "a.py").write_text("x = 2\n")
+    assert source_commit(tmp_path) == f"{clean}+dirty"

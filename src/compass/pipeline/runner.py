@@ -112,24 +112,35 @@ def run_pipeline(
     return summary
 
 
+def source_commit(folder: Path) -> str:
+    """The short commit of the checkout holding ``folder``; ``unknown`` outside git.
+
+    With ``+dirty`` when its tracked files differ from it: the code that ran is not that commit's.
+    """
+    import subprocess
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", *args], cwd=folder, capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+
+    try:
+        commit = git("rev-parse", "--short", "HEAD")
+        dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return f"{commit}+dirty" if dirty else commit or "unknown"
+
+
 def _run_info(cfg: PipelineCfg, previous: Path) -> dict[str, Any]:
     """Preset, commit and machine of this call, and each stage's last commit (``stage_commits``).
 
     ``stage_commits`` is kept from ``previous``; ``compass report`` prints them with the results.
     """
-    import subprocess
-
     stages = json.loads(previous.read_text()).get("stage_commits", {}) if previous.is_file() else {}
-    here = Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
     return {
         "preset": cfg.name,
-        "commit": commit or "unknown",
+        "commit": source_commit(Path(__file__).resolve().parent),
         "machine": threads.machine_summary(),
         "stage_commits": stages,
     }
