@@ -1,7 +1,7 @@
 r"""Failed episodes of a policy, drawn top-down on the world and its map (a PNG gallery).
 
-Runs the policy on one scene family as the benchmark does (the preset's camera, the default
-task, or ``--route``) until ``--failures`` episodes have failed (only those whose map route is
+Runs the policy (a run folder, or ``teacher`` / ``follower``) on one scene family as the
+benchmark does (the run's camera, the default task, or ``--route``) until ``--failures`` episodes have failed (only those whose map route is
 blocked, with ``--blocked``), then draws each on the simulator's own map picture
 (``compass.sim.viz.drawing.map_background``: what blocks the robot, what the building's map
 misses, what it shows where nothing stands), with the route planned at the start (green
@@ -30,8 +30,7 @@ import torch
 from compass import threads
 from compass.eval.evaluate import closed_loop
 from compass.eval.failures import CAUSES, FailureProbe
-from compass.policies.closed_loop import loaded_factory
-from compass.policies.loading import load
+from compass.policies.closed_loop import policy_setup
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 from compass.sim.env import NavVecEnv
 from compass.sim.simcfg import ROUTE_KINDS, SimCfg
@@ -149,7 +148,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--policy", required=True, help="a base, specialist or generalist run folder")
+    parser.add_argument(
+        "--policy",
+        required=True,
+        help="a base, specialist or generalist run folder, 'teacher' or 'follower'",
+    )
     parser.add_argument("--embodiment", required=True)
     parser.add_argument("--scene", default="office")
     parser.add_argument("--failures", type=int, default=6)
@@ -174,18 +177,21 @@ def main() -> None:
     if args.cause is not None and args.cause not in CAUSES:
         parser.error(f"--cause: unknown cause '{args.cause}' (known: {', '.join(CAUSES)})")
     threads.configure(None)
-    loaded = load(args.policy)
+    try:
+        _, factory, camera, trained_route = policy_setup(args.policy)
+    except ValueError as err:  # no such run folder, or not one a policy loads from
+        parser.error(f"--policy: {err}")
     cfg = SimCfg(
         num_envs=args.num_envs,
         scene=args.scene,
         embodiment=args.embodiment,
         pool_size=get_preset(args.preset).eval.pool_size,
-        camera=get_preset(args.preset).camera,
+        camera=camera or get_preset(args.preset).camera,  # a run's own; the preset's for the references
         seed=args.seed,
-        route=args.route or loaded.route,
+        route=args.route or trained_route,
     )
     env = NavVecEnv(cfg)
-    policy = closed_loop(loaded_factory(loaded)(env))
+    policy = closed_loop(factory(env))
     with torch.no_grad():
         episodes = collect(env, policy, args.failures, args.blocked, args.max_steps, args.cause)
     shown = failed(episodes, args.blocked, args.cause)[: args.failures]

@@ -349,9 +349,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
     name, factory, camera, trained_route = policy_setup(args.policy, estimator, fields)
     scenes = [s for s in args.scenes.split(",") if s]
     out = Path(args.out) if args.out else None
-    kept = KeptPolicies(factory)  # the policies, for their estimates
+    kept = KeptPolicies(factory) if estimator is not None else None  # the policies, for their estimates
     report = evaluate(
-        kept.make,
+        kept.make if kept is not None else factory,
         name,
         args.embodiment,
         scenes,
@@ -364,7 +364,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         camera=camera,  # the one its models were trained with
     )
     print(format_table(report))
-    if estimator is not None:
+    if kept is not None:
         _report_estimate(kept, out)
     if out is not None:
         print(f"wrote {out}")
