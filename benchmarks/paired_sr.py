@@ -17,7 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
-from compass.eval.benchmark import paired_difference
+from compass.eval.benchmark import MAP_ROUTE_SPLITS, paired_difference
 from compass.eval.config import EvalCfg
 
 
@@ -28,11 +28,20 @@ def main() -> None:
     parser.add_argument("a", type=Path)
     parser.add_argument("b", type=Path)
     parser.add_argument("--scenes", default=",".join(EvalCfg().scenes))
+    parser.add_argument(
+        "--map-route",
+        choices=MAP_ROUTE_SPLITS,
+        default=None,
+        help="only the tasks whose building's-map route the world leaves clear, or blocks",
+    )
     args = parser.parse_args()
     for p in (args.a, args.b):
         if not p.is_file():
             parser.error(f"{p}: no such per-trial CSV")
-    pd = paired_difference(args.a, args.b, args.scenes.split(","))
+    try:
+        pd = paired_difference(args.a, args.b, args.scenes.split(","), args.map_route)
+    except ValueError as err:
+        parser.error(str(err))
     if pd is None:
         parser.error(
             "fewer than 2 trials in common: not the same evaluation, or cells whose tasks were drawn another way"
@@ -41,6 +50,7 @@ def main() -> None:
         json.dumps(
             {
                 "trials": pd.trials,
+                "map_route": args.map_route or "all",
                 "sr_a": round(100 * pd.sr_a, 1),
                 "sr_b": round(100 * pd.sr_b, 1),
                 "diff_b_minus_a": round(100 * pd.diff, 1),

@@ -163,6 +163,45 @@ def test_paired_differences_pair_trials_by_scene_and_number(tmp_path):
     assert paired_difference(tmp_path / "a.csv", tmp_path / "b.csv", ["office"]) is None
 
 
+def test_paired_differences_split_by_whether_the_map_route_is_blocked(tmp_path):
+    import csv
+
+    from compass.eval.benchmark import paired_difference
+
+    def trials(path, outcomes, blocked=(False, True, False, True)):
+        fields = (
+            ["scene", "trial", "success", "map_blocked"]
+            if blocked is not None
+            else ["scene", "trial", "success"]
+        )
+        with path.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fields)
+            w.writeheader()
+            for k, o in enumerate(outcomes):
+                row = {"scene": "office", "trial": k, "success": o}
+                if blocked is not None:
+                    row["map_blocked"] = blocked[k]
+                w.writerow(row)
+        path.with_suffix(".json").write_text(
+            json.dumps({"results": [{"scene": "office", "task_draw": "per-env-streams"}]})
+        )
+
+    trials(tmp_path / "a.csv", [True, False, True, False])
+    trials(tmp_path / "b.csv", [True, True, False, True])
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    blocked = paired_difference(a, b, ["office"], "blocked")
+    clear = paired_difference(a, b, ["office"], "clear")
+    assert blocked is not None and blocked.trials == 2 and blocked.diff == pytest.approx(1.0)
+    assert clear is not None and clear.trials == 2 and clear.diff == pytest.approx(-0.5)
+    assert paired_difference(a, b, ["office"]).trials == 4
+    with pytest.raises(ValueError, match="unknown split 'half'"):
+        paired_difference(a, b, ["office"], "half")
+    trials(tmp_path / "old.csv", [True, True, True, True], blocked=None)
+    with pytest.raises(ValueError, match="no map_blocked column"):
+        paired_difference(tmp_path / "old.csv", b, ["office"], "clear")
+    assert paired_difference(tmp_path / "old.csv", b, ["office"]).trials == 4  # older files still pair
+
+
 def test_the_table_names_every_failure_cause_and_older_cells_as_unknown(tmp_path):
     results = tmp_path / "results"
     causes = {"collision_unmapped": 0.25, "stalled": 0.125}

@@ -376,16 +376,30 @@ class PairedDiff:
         return f"{100 * self.diff:+.1f} ± {100 * self.se:.1f}"
 
 
-def trial_outcomes(path: Path, scenes: set[str]) -> dict[tuple[str, str], bool]:
-    """(scene, trial) -> success of a per-trial CSV, for the trials of ``scenes``."""
+MAP_ROUTE_SPLITS = ("clear", "blocked")
+"""``map_route`` filters of the paired comparison: tasks whose building's-map route is clear or blocked."""
+
+
+def trial_outcomes(path: Path, scenes: set[str], map_route: str | None = None) -> dict[tuple[str, str], bool]:
+    """(scene, trial) -> success of a per-trial CSV, for the trials of ``scenes``.
+
+    ``map_route`` (``MAP_ROUTE_SPLITS``) keeps only the tasks whose map route the world leaves
+    clear or blocks (the CSV's ``map_blocked``; a ValueError for a CSV without it).
+    """
     import csv
 
+    if map_route is not None and map_route not in MAP_ROUTE_SPLITS:
+        raise ValueError(f"map_route: unknown split '{map_route}' (known: {', '.join(MAP_ROUTE_SPLITS)})")
     with path.open(newline="") as f:
-        return {
-            (r["scene"], r["trial"]): r["success"] == "True"
-            for r in csv.DictReader(f)
-            if r["scene"] in scenes
-        }
+        rows = list(csv.DictReader(f))
+    if map_route is not None and rows and "map_blocked" not in rows[0]:
+        raise ValueError(f"{path}: no map_blocked column (written before the map-route split)")
+    keep = {None: None, "clear": "False", "blocked": "True"}[map_route]
+    return {
+        (r["scene"], r["trial"]): r["success"] == "True"
+        for r in rows
+        if r["scene"] in scenes and (keep is None or r["map_blocked"] == keep)
+    }
 
 
 def _task_draws(csv_path: Path) -> dict[str, str | None]:
@@ -403,8 +417,10 @@ def _task_draws(csv_path: Path) -> dict[str, str | None]:
     }
 
 
-def paired_difference(a: Path, b: Path, scenes: list[str]) -> PairedDiff | None:
+def paired_difference(a: Path, b: Path, scenes: list[str], map_route: str | None = None) -> PairedDiff | None:
     """SR of B − SR of A on the same seeded trials; None without two trials in common.
+
+    ``map_route``: only the tasks whose map route is ``clear`` or ``blocked`` (``trial_outcomes``).
 
     Trial k of a cell is the same task for every policy (``compass.eval.evaluate.evaluate_scene``)
     when both cells drew their tasks the same way (``SceneResult.task_draw``, read from the
@@ -414,7 +430,7 @@ def paired_difference(a: Path, b: Path, scenes: list[str]) -> PairedDiff | None:
         return None
     da, db = _task_draws(a), _task_draws(b)
     scenes = [s for s in scenes if da.get(s) is not None and da.get(s) == db.get(s)]
-    oa, ob = trial_outcomes(a, set(scenes)), trial_outcomes(b, set(scenes))
+    oa, ob = trial_outcomes(a, set(scenes), map_route), trial_outcomes(b, set(scenes), map_route)
     keys = sorted(set(oa) & set(ob))
     if len(keys) < 2:
         return None
