@@ -11,6 +11,11 @@ the training one). The goal: the specialist reaches ``--goal`` SR.
 
     python benchmarks/learner_check.py --base runs/standard/il --embodiment h1 --out runs/learner_check
 
+``--scene detour`` is the other controlled case: a 2.8 m wide corridor with one box in its
+middle that the building's map misses, so the replanned route goes round it once the camera
+has seen it, and the robot passes it with the box beside it and out of view (the map-blocked
+office tasks' failure in one place; ``compass.sim.scenes.families.detour``).
+
 ``--tiny-base DIR`` first trains a small base of its own into DIR (teacher demonstrations on
 Carter in the ``bend`` scene, a small world model). The reduced form the test suite runs:
 
@@ -36,12 +41,15 @@ from compass.eval.evaluate import evaluate_scene
 from compass.models.config import WorldModelCfg
 from compass.policies.closed_loop import policy_setup
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
-from compass.sim.scenes.families import BEND_GOAL_DISTANCE
+from compass.sim.scenes.families import BEND_GOAL_DISTANCE, DETOUR_GOAL_DISTANCE
 from compass.train.config import ILCfg, ResidualPPOCfg
 from compass.train.il import train_il
 from compass.train.residual_rl import train_residual
 
 SCENE = "bend"
+"""The reduced form's scene (the test suite's)."""
+SCENES = {"bend": (BEND_GOAL_DISTANCE, 1), "detour": (DETOUR_GOAL_DISTANCE, 16)}
+"""Each controlled scene's start-goal distances and scene instances (the bend has one geometry)."""
 EVAL_ENVS = 32
 """Envs of each evaluation batch (the pipeline's): trial k is the same task for every policy."""
 SMALL_MODEL = WorldModelCfg(
@@ -79,37 +87,41 @@ def train_small_base(out: Path, episodes: int, il_steps: int, seed: int = 0) -> 
     return train_il(demos, out / "il", il, show_progress=False)
 
 
-def ppo_cfg(preset: str, embodiment: str, iterations: int, num_envs: int | None = None) -> ResidualPPOCfg:
-    """The preset's residual PPO, on the ``bend`` scene's tasks."""
+def ppo_cfg(
+    preset: str, embodiment: str, iterations: int, num_envs: int | None = None, scene: str = SCENE
+) -> ResidualPPOCfg:
+    """The preset's residual PPO, on the controlled ``scene``'s tasks."""
     rl = get_preset(preset).rl
+    goal_distance, pool = SCENES[scene]
     return replace(
         rl,
         embodiment=embodiment,
-        scene=SCENE,
-        pool_size=1,
-        goal_distance=BEND_GOAL_DISTANCE,
-        blocked_share=None,  # the bend has nothing the map misses
+        scene=scene,
+        pool_size=pool,
+        goal_distance=goal_distance,
+        blocked_share=None,  # tasks as they come: the bend has nothing the map misses, the detour's box blocks every one
         iterations=iterations,
         checkpoint_every=max(1, min(rl.checkpoint_every, iterations)),
         num_envs=num_envs or rl.num_envs,
     )
 
 
-def evaluate(policy: str, embodiment: str, trials: int, num_envs: int) -> dict[str, Any]:
-    """SR, collision rate and failure causes of ``policy`` on the bend's evaluation tasks."""
+def evaluate(policy: str, embodiment: str, trials: int, num_envs: int, scene: str = SCENE) -> dict[str, Any]:
+    """SR, collision rate and failure causes of ``policy`` on the controlled scene's evaluation tasks."""
     _, factory, camera, route = policy_setup(policy)
+    goal_distance, pool = SCENES[scene]
     result, records = evaluate_scene(
         factory,
         embodiment,
-        SCENE,
+        scene,
         trials,
         num_envs=num_envs,
         seed=EvalCfg().seed,
         camera=camera,
-        pool_size=1,
+        pool_size=pool,
         show_progress=False,
         route=route,
-        goal_distance=BEND_GOAL_DISTANCE,
+        goal_distance=goal_distance,
     )
     failed = [r for r in records if not r["success"]]
     return {
@@ -132,9 +144,10 @@ def run(
     num_envs: int | None = None,
     eval_envs: int = EVAL_ENVS,
     follower: bool = True,
+    scene: str = SCENE,
 ) -> dict[str, Any]:
-    """Train the residual on the bend from ``base`` and evaluate base, follower and specialist."""
-    cfg = ppo_cfg(preset, embodiment, iterations, num_envs)
+    """Train the residual on ``scene`` from ``base`` and evaluate base, follower and specialist."""
+    cfg = ppo_cfg(preset, embodiment, iterations, num_envs, scene)
     curve: list[float] = []
     t = time.perf_counter()
     train_residual(
@@ -145,12 +158,12 @@ def run(
         on_iteration=lambda i, s: curve.append(s.get("episode/sr", float("nan"))),
     )
     ppo_s = time.perf_counter() - t
-    rows = {"base": evaluate(str(base), embodiment, trials, eval_envs)}
+    rows = {"base": evaluate(str(base), embodiment, trials, eval_envs, scene)}
     if follower:
-        rows["follower"] = evaluate("follower", embodiment, trials, eval_envs)
-    rows["specialist"] = evaluate(str(out), embodiment, trials, eval_envs)
+        rows["follower"] = evaluate("follower", embodiment, trials, eval_envs, scene)
+    rows["specialist"] = evaluate(str(out), embodiment, trials, eval_envs, scene)
     return {
-        "scene": SCENE,
+        "scene": scene,
         "embodiment": embodiment,
         "base": str(base),
         "trials": trials,
@@ -177,6 +190,12 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=None, help="PPO envs (default: the preset's)")
     parser.add_argument("--no-follower", action="store_true", help="skip the follower's evaluation")
     parser.add_argument("--embodiment", default="h1")
+    parser.add_argument(
+        "--scene",
+        choices=tuple(SCENES),
+        default=SCENE,
+        help="the controlled scene (the small base's is the bend)",
+    )
     parser.add_argument("--out", default="runs/learner_check", help="the specialist's run folder")
     parser.add_argument("--iterations", type=int, default=60)
     parser.add_argument("--trials", type=int, default=128)
@@ -204,9 +223,10 @@ def main() -> None:
         args.preset,
         num_envs=args.num_envs,
         follower=not args.no_follower,
+        scene=args.scene,
     )
     for policy in args.compare:
-        report[policy] = evaluate(policy, args.embodiment, args.trials, EVAL_ENVS)
+        report[policy] = evaluate(policy, args.embodiment, args.trials, EVAL_ENVS, args.scene)
     report["goal_sr"] = args.goal
     report["goal_met"] = report["specialist"]["sr"] >= args.goal
     print(json.dumps(report, indent=1))

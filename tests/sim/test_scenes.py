@@ -8,7 +8,14 @@ import yaml
 
 from compass.config import ConfigError
 from compass.sim.scenes import SCENE_FAMILIES, load_scene_file, make_scene
-from compass.sim.scenes.families import BEND_GOAL_DISTANCE, BEND_SIDE, BEND_WIDTH
+from compass.sim.scenes.families import (
+    BEND_GOAL_DISTANCE,
+    BEND_SIDE,
+    BEND_WIDTH,
+    DETOUR_BOX,
+    DETOUR_GOAL_DISTANCE,
+    DETOUR_WIDTH,
+)
 
 
 def test_an_unknown_scene_name_is_refused():
@@ -95,3 +102,30 @@ def test_every_bend_task_rounds_the_corner():
         start_bottom, goal_bottom = sx < block, gx < block  # in the bottom arm, short of the corner
         start_right, goal_right = sy > BEND_WIDTH, gy > BEND_WIDTH  # in the right arm, past it
         assert (start_bottom and goal_right) or (start_right and goal_bottom), task
+
+
+def test_every_detour_task_passes_a_box_the_map_misses():
+    """The detour's box stands between start and goal, is never on the map where it stands, and
+    leaves a gap the robot's route fits through on one side."""
+    from compass.sim.embodiments import get_embodiment
+    from compass.sim.instances import make_pool
+    from compass.sim.occupancy import traversal_radius
+    from compass.sim.simcfg import SimCfg
+    from compass.sim.tasks import sample_task
+
+    h1 = get_embodiment("h1")
+    cfg = SimCfg(scene="detour", embodiment="h1", pool_size=4, render=False)
+    rng = np.random.default_rng(0)
+    for inst in make_pool(cfg, h1, 0).instances:
+        box = inst.scene.object_ids >= 0
+        assert box.sum() == 1 and inst.unmapped.tolist() == [0]  # one object, never mapped in place
+        (bx, by, _), (_, width, _) = inst.scene.centers[box][0], inst.scene.sizes[box][0]
+        assert width == DETOUR_BOX[1]
+        gap = max(by - width / 2, DETOUR_WIDTH - (by + width / 2))
+        assert gap >= 2 * traversal_radius(h1)  # the route has a way round on its wider side
+        assert not np.array_equal(inst.map.occupied, inst.omap.occupied)  # the map and the world differ
+        for _ in range(50):
+            task = sample_task(rng, inst, DETOUR_GOAL_DISTANCE)
+            assert task is not None
+            (sx, _, _), (gx, _, _) = task
+            assert (sx - bx) * (gx - bx) < 0, task  # start and goal on opposite sides of the box

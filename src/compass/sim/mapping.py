@@ -27,6 +27,7 @@ MAP_MISMATCH: dict[str, float] = {
     "combined": 0.9,
     "hospital": 0.8,
     "lab": 0.8,
+    "detour": 1.0,  # the learner test's box is never where the map has it
 }
 """Default map mismatch per scene family (file scenes use ``DEFAULT_MAP_MISMATCH``)."""
 

@@ -2,7 +2,7 @@
 
 Training: ``warehouse_single_rack``, ``warehouse_multi_rack``, ``office``, ``lab`` (and the
 mixes of them); evaluation: ``EVAL_FAMILIES``; held out: ``hospital``; the controlled learner
-test's ``bend`` (``benchmarks/learner_check.py``). ``make_scene`` also
+test's ``bend`` and ``detour`` (``benchmarks/learner_check.py``). ``make_scene`` also
 takes a path to a scene file (``compass.sim.scenes.files``) or a ROS map (``compass.sim.rosmap``).
 """
 
@@ -158,6 +158,35 @@ def bend(rng: np.random.Generator) -> Scene:
     return b.build("bend", wall_height=2.7)
 
 
+DETOUR_LENGTH, DETOUR_WIDTH = 6.0, 2.8
+"""The ``detour`` corridor's length and width, metres."""
+DETOUR_BOX = (0.6, 0.9, 1.0)
+"""The ``detour`` box's length along the corridor, width across it and height, metres."""
+DETOUR_GOAL_DISTANCE = (4.0, 5.5)
+"""Start-goal distances (m) that put the start and the goal on opposite sides of the box."""
+
+
+def detour(rng: np.random.Generator) -> Scene:
+    """6 x 2.8 m corridor with one box in its middle that the building's map misses (a learner test).
+
+    The box (``DETOUR_BOX``) stands across the corridor's centre line, 2.6-3.4 m along it and
+    up to 0.3 m off centre, so the gap on its wider side is 0.95-1.25 m. With
+    ``DETOUR_GOAL_DISTANCE`` every task passes it, so the stale map's straight route runs
+    into it: the robot must go round it as the camera sees it, then pass it with the box
+    beside it and out of view (the office's failure in one place). It is movable and the
+    family's map mismatch is 1 (``compass.sim.mapping.MAP_MISMATCH``), so no map holds it
+    where it stands. The blind route follower on the replanned route tells whether the route
+    alone solves it.
+    """
+    b = SceneBuilder((0.0, 0.0, DETOUR_LENGTH, DETOUR_WIDTH), rng)
+    length, width, height = DETOUR_BOX
+    x = float(rng.uniform(2.6, 3.4))
+    y = DETOUR_WIDTH / 2 + float(rng.uniform(-0.3, 0.3))
+    with b.movable():
+        b.box(x, y, 0.0, length, width, height, C.BOX)
+    return b.build("detour", wall_height=2.7)
+
+
 _TRAIN_MIX = ("warehouse_single_rack", "warehouse_multi_rack", "office", "lab")
 
 
@@ -184,6 +213,7 @@ SCENE_FAMILIES: dict[str, Callable[[np.random.Generator], Scene]] = {
     "training_mix": training_mix,
     "warehouse_mix": warehouse_mix,
     "bend": bend,
+    "detour": detour,
 }
 """Procedural scene families by name."""
 
