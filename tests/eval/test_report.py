@@ -45,6 +45,31 @@ def test_the_report_rewrites_only_the_marked_block_of_each_file(tmp_path):
     row = next(line for line in block.splitlines() if line.startswith("| h1 |"))
     assert "+20.0" in row and "60 %" in row and "-25 %" in row  # over the follower, failures removed, WTT
     assert "fixed map route" in block  # the comparison task's table
+    assert "zero-shot" not in block  # the run has no zero-shot stage
+
+
+def test_the_zero_shot_table_and_curve_go_to_the_docs_page_not_the_readme(tmp_path):
+    from compass.eval.report import ZERO_SHOT_CURVE
+
+    run = tmp_path / "run"
+    _result(run / "results", "base", "h1", 0.5)
+    (run / "zero_shot").mkdir(parents=True)
+    (run / "zero_shot" / "table.md").write_text(
+        "### Zero-shot generalists\n\n| robot | base |\n| h1 | 50.0 |\n"
+    )
+    (run / "zero_shot" / "curve.png").write_bytes(b"png bytes")
+    (run / "run_info.json").write_text(json.dumps({"stage_commits": {"zero_shot": "def5678"}}))
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    page, readme = docs / "results.md", tmp_path / "README.md"
+    for f in (page, readme):
+        f.write_text(f"{BEGIN}\n{END}\n")
+    write_report(run, EvalCfg(scenes=SCENES), ["h1"], [page], short=(readme,))
+    text = page.read_text()
+    assert "| h1 | 50.0 |" in text and "commit `def5678`" in text
+    assert f"]({ZERO_SHOT_CURVE.as_posix()})" in text
+    assert (docs / ZERO_SHOT_CURVE).read_bytes() == b"png bytes"
+    assert "Zero-shot" not in readme.read_text()
 
 
 def test_a_file_without_markers_is_refused_in_one_line_and_nothing_is_written(tmp_path, capsys):

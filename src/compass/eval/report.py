@@ -5,12 +5,15 @@
 per robot, mean SR ± SE over the main families on the default task for the references
 (teacher, blind route follower) and every model, the specialist's margin over the follower,
 the share of the base's failures it removes and its WTT change; then the mean SR of each
-model on every comparison route kind. Figures come from the run's result files only.
+model on every comparison route kind; then, when the run has one, the zero-shot stage's table
+(``zero_shot/table.md``) with its curve copied beside each docs page (``ZERO_SHOT_CURVE``).
+Figures come from the run's result files only.
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +32,10 @@ LABELS = {
     "generalist-physical": "generalist (phys. e)",
     "generalist-onehot": "generalist (one-hot e)",
 }
+
+
+ZERO_SHOT_CURVE = Path("img") / "results_zero_shot_curve.png"
+"""Where ``write_report`` copies the zero-shot stage's curve, relative to each docs page."""
 
 
 def run_info(run: Path) -> dict[str, Any]:
@@ -137,6 +144,25 @@ def _sections(run: Path, cfg: EvalCfg, robots: list[str]) -> tuple[str, str]:
     return "\n".join(lines), "".join(f"\n{line}" for line in more)
 
 
+def _zero_shot_section(run: Path) -> str:
+    """The zero-shot stage's table (``zero_shot/table.md``) and curve, or "" when the run has none."""
+    table = run / "zero_shot" / "table.md"
+    if not table.is_file():
+        return ""
+    commit = (run_info(run).get("stage_commits") or {}).get("zero_shot", "unknown")
+    lines = [
+        "",
+        "",
+        f"Robots no specialist was trained for: the zero-shot stage (`compass pipeline --zero-shot`, "
+        f"run at commit `{commit}`; its files: `zero_shot/` of the run).",
+        "",
+        table.read_text().strip(),
+    ]
+    if (run / "zero_shot" / "curve.png").is_file():
+        lines += ["", f"![Zero-shot SR against the number of random bodies]({ZERO_SHOT_CURVE.as_posix()})"]
+    return "\n".join(lines)
+
+
 def replace_block(text: str, block: str, where: str) -> str:
     """``text`` with the part between ``BEGIN`` and ``END`` replaced by ``block``."""
     if text.count(BEGIN) != 1 or text.count(END) != 1 or text.index(BEGIN) > text.index(END):
@@ -158,8 +184,13 @@ def write_report(
             raise ConfigError(f"{f}: no such file to write the results into")
         replace_block(f.read_text(), "", str(f))
     brief, others = _sections(run, cfg, robots)
-    block = brief + others
+    zero_shot = _zero_shot_section(run)
+    block = brief + others + zero_shot
+    curve = run / "zero_shot" / "curve.png"
     for f in files:
+        if zero_shot and curve.is_file():
+            (f.parent / ZERO_SHOT_CURVE).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(curve, f.parent / ZERO_SHOT_CURVE)
         write_atomic(f, replace_block(f.read_text(), block, str(f)))
     for f in short:
         write_atomic(f, replace_block(f.read_text(), brief, str(f)))
