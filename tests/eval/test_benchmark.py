@@ -201,6 +201,17 @@ def test_paired_differences_split_by_whether_the_map_route_is_blocked(tmp_path):
         paired_difference(tmp_path / "old.csv", b, ["office"], "clear")
     assert paired_difference(tmp_path / "old.csv", b, ["office"]).trials == 4  # older files still pair
 
+    from compass.eval.benchmark import paired_markdown
+
+    results = tmp_path / "results"
+    results.mkdir()
+    trials(results / "follower_h1.csv", [True, False, True, False])
+    trials(results / "specialist_h1.csv", [True, True, False, True])
+    row = paired_markdown(results, ["office"], ["h1"], "blocked").splitlines()[-1]
+    assert row.startswith("| h1 | +100.0 ± 0.0 (2) |"), row  # specialist − follower, blocked tasks only
+    trials(results / "specialist_h1.csv", [True, True, False, True], blocked=None)
+    assert paired_markdown(results, ["office"], ["h1"], "blocked") == ""  # no split for older files
+
 
 def test_the_table_names_every_failure_cause_and_older_cells_as_unknown(tmp_path):
     results = tmp_path / "results"

@@ -196,6 +196,9 @@ def write_benchmark(
             f"\nPaired differences on the same seeded trials (SR points ± paired SE, trials; –: no trials "
             f"in common, or cells whose tasks were drawn another way, as before per-env task streams):\n\n{paired}\n"
         )
+        for split in MAP_ROUTE_SPLITS:
+            if part := paired_markdown(results_dir, scenes, embodiments, split):
+                text += f"\nThe same, on the tasks whose map route is {split} only:\n\n{part}\n"
     bar_plots(cells, scenes, embodiments, out_dir)
     for kind, comp in others.items():
         sscenes = straight_scenes or scenes
@@ -458,17 +461,27 @@ PAIRS = (
 residual RL adds over the base, what distillation costs, what the physical embedding adds."""
 
 
-def paired_markdown(results_dir: Path, scenes: list[str], embodiments: list[str]) -> str:
-    """Paired differences (``PAIRS``) per robot over ``scenes``, SR points ± paired SE."""
+def paired_markdown(
+    results_dir: Path, scenes: list[str], embodiments: list[str], map_route: str | None = None
+) -> str:
+    """Paired differences (``PAIRS``) per robot over ``scenes``, SR points ± paired SE.
+
+    ``map_route``: only the tasks whose map route is ``clear`` or ``blocked`` (pairs whose files
+    have no ``map_blocked`` column show –).
+    """
     rows = []
     for emb in embodiments:
         cells = []
         for a, b in PAIRS:
-            pd = paired_difference(
-                result_file(results_dir, a, emb).with_suffix(".csv"),
-                result_file(results_dir, b, emb).with_suffix(".csv"),
-                scenes,
-            )
+            try:
+                pd = paired_difference(
+                    result_file(results_dir, a, emb).with_suffix(".csv"),
+                    result_file(results_dir, b, emb).with_suffix(".csv"),
+                    scenes,
+                    map_route,
+                )
+            except ValueError:  # an older CSV without map_blocked
+                pd = None
             cells.append("–" if pd is None else f"{pd} ({pd.trials})")
         if any(c != "–" for c in cells):
             rows.append(f"| {emb} | " + " | ".join(cells) + " |")
