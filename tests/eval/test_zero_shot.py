@@ -57,11 +57,14 @@ def test_the_report_checks_each_goal_and_draws_the_curve(tmp_path):
     goal_rows = [
         line for line in table.splitlines() if line.startswith("| good | +") or line.startswith("| bad | -")
     ]
-    assert goal_rows == [
-        "| good | +26.0 | met | 0.95 | met | no |",
-        "| bad | -10.0 | missed | – | – | yes |",
+    assert goal_rows == [  # 26 of its base's 50 failure points removed (52 %), 0.95 of its specialist
+        "| good | +26.0 | 52 % | met | 0.95 | met | no |",
+        "| bad | -10.0 | -25 % | missed | – | – | yes |",
     ]
-    assert "mean over 2 robots: +8.0 points (goal ≥ +5: met)" in table  # (16 + 0) / 2
+    se = (
+        math.sqrt(sum(2 * p * (1 - p) / 100 / 4 for p in (0.76, 0.6, 0.5, 0.5))) / 2
+    )  # four files' SE², /2 robots
+    assert f"mean over 2 robots: +8.0 ± {100 * se:.1f} points (goal ≥ +3 and beyond its SE: met)" in table
     assert next(line for line in table.splitlines() if line.startswith("| robot | base")).count("n=") == 4
     records = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
     assert {"robot": "bad", "model": "generalist-physical", "bodies": 4}.items() <= records[-2].items()
@@ -93,8 +96,10 @@ def test_the_goals_are_judged_on_the_mean_over_distillation_seeds(tmp_path):
         "| robot | 60.0 ± 3.5 | 80.0 ± 2.8 | 60.0 ± 15.6 | 30.0 / 70.0 / 80.0 | 50.0 ± 3.5 | 50.0 / 50.0 / 50.0 |"
         in table
     )
-    assert "| robot | +0.0 | missed | 0.75 | missed | no |" in table  # on the mean, not seed 0's -30
-    assert "mean over 3 distillation seeds and 1 robots: +10.0 points (goal ≥ +5: met)" in table
+    assert "| robot | +0.0 | 0 % | missed | 0.75 | missed | no |" in table  # on the mean, not seed 0's -30
+    gain = next(x for x in table.splitlines() if x.startswith("Physical − one-hot"))
+    assert "mean over 3 distillation seeds and 1 robots: +10.0 ± 16.0 points" in gain  # +10 within its SE
+    assert gain.endswith("(goal ≥ +3 and beyond its SE: missed).")
     records = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
     mean = next(x for x in records if x["model"] == "generalist-physical-seed-mean")
     assert mean["seeds"] == pytest.approx([0.3, 0.7, 0.8]) and mean["mean_sr"] == pytest.approx(0.6)

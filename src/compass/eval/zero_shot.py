@@ -83,6 +83,16 @@ def _cell(v: MeanSR | None) -> str:
     return "–" if v is None else str(v)
 
 
+REMOVED_GOAL = 0.5
+"""Share of its base's failures a left-out robot's physical-e generalist should remove."""
+OF_SPECIALIST_GOAL = 0.95
+"""Share of the robot's own specialist's SR it should reach."""
+PHYSICAL_GAIN_GOAL = 0.03
+"""Physical − one-hot e, mean over the left-out robots, that the embedding should earn (and beyond its SE)."""
+ESTIMATE_TOLERANCE = 0.02
+"""The estimated embedding may cost at most this much SR against the declared one."""
+
+
 def _seed_count(rows: list[ZeroShotRow]) -> int:
     return max((len(p) for row in rows for p in row.seeds.values()), default=1)
 
@@ -118,7 +128,12 @@ def _seed_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
 
 
 def _goal_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
-    """Each robot's physical-e generalist on ``top`` bodies (mean over seeds) against the issue's goals."""
+    """Each robot's physical-e generalist on ``top`` bodies (mean over seeds) against the stage's goals.
+
+    The goals: it removes >= ``REMOVED_GOAL`` of its base's failures, reaches >= ``OF_SPECIALIST_GOAL``
+    of the robot's own specialist and is never below its base by more than one SE; over the
+    robots, physical e beats one-hot e by >= ``PHYSICAL_GAIN_GOAL`` and by more than its SE.
+    """
     k = _seed_count(rows)
     over = f", mean over {k} distillation seeds" if k > 1 else ""
     lines = [
@@ -126,23 +141,32 @@ def _goal_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
         f"Goals, physical e on {top} bodies{over} (difference SE: both SEs combined as if independent; the "
         "two share seeded tasks, so this SE is, if anything, too large):",
         "",
-        "| robot | zero-shot − base | ≥ base + 10 | zero-shot / specialist | ≥ 90 % | below base by > 1 SE |",
-        "|---|---|---|---|---|---|",
+        f"| robot | zero-shot − base | base failures removed | ≥ {100 * REMOVED_GOAL:.0f} % | "
+        f"zero-shot / specialist | ≥ {OF_SPECIALIST_GOAL:.2f} | below base by > 1 SE |",
+        "|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         gen = _top(row, "physical", top, stat)
         base = stat(row.base)
         spec = stat(row.specialist)
         if gen is None or base is None:
-            lines.append(f"| {row.robot} | – | – | – | – | – |")
+            lines.append(f"| {row.robot} | – | – | – | – | – | – |")
             continue
         diff = gen.sr - base.sr
         se = math.hypot(gen.se, base.se)
+        removed = diff / (1.0 - base.sr) if base.sr < 1.0 else None
+        removed_cell = "–" if removed is None else f"{100 * removed:.0f} %"
+        removed_ok = "–" if removed is None else ("met" if removed >= REMOVED_GOAL - 1e-9 else "missed")
         ratio = "–" if spec is None or spec.sr == 0 else f"{gen.sr / spec.sr:.2f}"
-        ratio_ok = "–" if spec is None or spec.sr == 0 else ("met" if gen.sr >= 0.9 * spec.sr else "missed")
+        ratio_ok = (
+            "–"
+            if spec is None or spec.sr == 0
+            else ("met" if gen.sr >= OF_SPECIALIST_GOAL * spec.sr - 1e-9 else "missed")
+        )
         below = "yes" if diff < -se else "no"
-        ok = "met" if diff >= 0.10 else "missed"
-        lines.append(f"| {row.robot} | {100 * diff:+.1f} | {ok} | {ratio} | {ratio_ok} | {below} |")
+        lines.append(
+            f"| {row.robot} | {100 * diff:+.1f} | {removed_cell} | {removed_ok} | {ratio} | {ratio_ok} | {below} |"
+        )
     both = [
         (p, o)
         for row in rows
@@ -151,11 +175,14 @@ def _goal_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
     ]
     if both:
         gap = sum(p.sr - o.sr for p, o in both) / len(both)
+        gap_se = math.sqrt(sum(p.se**2 + o.se**2 for p, o in both)) / len(both)
         seeds = f"{k} distillation seeds and " if k > 1 else ""
-        ok = "met" if gap >= 0.05 else "missed"
+        ok = "met" if gap >= PHYSICAL_GAIN_GOAL - 1e-9 and gap > gap_se else "missed"
         lines += [
             "",
-            f"Physical − one-hot e on {top} bodies, mean over {seeds}{len(both)} robots: {100 * gap:+.1f} points (goal ≥ +5: {ok}).",
+            f"Physical − one-hot e on {top} bodies, mean over {seeds}{len(both)} robots: "
+            f"{100 * gap:+.1f} ± {100 * gap_se:.1f} points "
+            f"(goal ≥ +{100 * PHYSICAL_GAIN_GOAL:.0f} and beyond its SE: {ok}).",
         ]
     return lines
 
@@ -208,7 +235,8 @@ def _estimate_lines(rows: list[ZeroShotRow], stat: Stat, scenes: list[str]) -> l
         f"fields (speed limits, lag, acceleration, delay, noise) instead of the declared ones "
         f"(mean over {k} distillation seeds; the difference paired trial by trial):",
         "",
-        "| robot | declared e | estimated e | estimated − declared | trials changed | within 2 points |",
+        f"| robot | declared e | estimated e | estimated − declared | trials changed | "
+        f"no more than {100 * ESTIMATE_TOLERANCE:.0f} points below |",
         "|---|---|---|---|---|---|",
     ]
     for row in rows:
@@ -219,7 +247,7 @@ def _estimate_lines(rows: list[ZeroShotRow], stat: Stat, scenes: list[str]) -> l
             lines.append(f"| {row.robot} | {_cell(declared)} | {_cell(est)} | – | – | – |")
             continue
         diff, se, changed = gap
-        ok = "met" if diff >= -0.02 else "missed"
+        ok = "met" if diff >= -ESTIMATE_TOLERANCE - 1e-9 else "missed"
         lines.append(
             f"| {row.robot} | {_cell(declared)} | {_cell(est)} | {100 * diff:+.1f} ± {100 * se:.1f} | {changed} | {ok} |"
         )
