@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from compass.eval.benchmark import MeanSR, cells_mean_sr_se, result_cells, result_file
+from compass.eval.benchmark import MeanSR, cells_mean_sr_se, failures_removed, result_cells, result_file
 from compass.eval.config import EvalCfg
 
 MODELS = ("base", "specialist", "generalist-physical", "generalist-onehot")
@@ -71,7 +71,8 @@ def main() -> None:
             row, stat = {"robot": robot, "model": model, **got[0]}, got[1]
             if base is not None and model != "base":
                 base_row, base_stat = base
-                row["failures_removed"] = round(100 * (stat.sr - base_stat.sr) / (1 - base_stat.sr), 1)
+                removed = failures_removed(base_stat.sr, stat.sr)
+                row["failures_removed"] = None if removed is None else round(100 * removed, 1)
                 if row["mean_wtt"] and base_row["mean_wtt"]:
                     row["wtt_change"] = round(100 * (row["mean_wtt"] / base_row["mean_wtt"] - 1), 1)
             print(json.dumps(row))

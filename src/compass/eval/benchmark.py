@@ -506,6 +506,11 @@ class MeanSR:
         return f"{100 * self.sr:.1f} ± {100 * self.se:.1f}"
 
 
+def failures_removed(base: float, model: float) -> float | None:
+    """Share of the base's failures a model removes: (SR_model − SR_base) / (1 − SR_base); None at a perfect base."""
+    return None if base >= 1.0 else (model - base) / (1.0 - base)
+
+
 def result_cells(path: Path) -> dict[str, dict[str, Any]]:
     """A result file's rows by family."""
     return {r["scene"]: r for r in json.loads(path.read_text())["results"]}

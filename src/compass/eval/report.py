@@ -18,7 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from compass.config import ConfigError
-from compass.eval.benchmark import ROUTE_TITLES, MeanSR, cells_mean_sr_se, result_cells, result_file
+from compass.eval.benchmark import (
+    ROUTE_TITLES,
+    MeanSR,
+    cells_mean_sr_se,
+    failures_removed,
+    result_cells,
+    result_file,
+)
 from compass.eval.config import EvalCfg
 from compass.files import write_atomic
 
@@ -113,11 +120,8 @@ def _sections(run: Path, cfg: EvalCfg, robots: list[str]) -> tuple[str, str]:
         stats = _stats(cells, scenes)
         spec, base, follow = stats["specialist"], stats["base"], stats["follower"]
         margin = "–" if spec is None or follow is None else f"{100 * (spec.sr - follow.sr):+.1f}"
-        removed = (
-            "–"
-            if spec is None or base is None or base.sr >= 1.0
-            else f"{100 * (spec.sr - base.sr) / (1.0 - base.sr):.0f} %"
-        )
+        share = None if spec is None or base is None else failures_removed(base.sr, spec.sr)
+        removed = "–" if share is None else f"{100 * share:.0f} %"
         wtt = "–"
         if spec is not None and base is not None:
             a, b = _mean_wtt(cells["specialist"], scenes), _mean_wtt(cells["base"], scenes)

@@ -23,7 +23,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from compass.eval.benchmark import MeanSR, mean_sr_se, paired_difference
+from compass.eval.benchmark import MeanSR, failures_removed, mean_sr_se, paired_difference
 from compass.files import save_figure, write_atomic
 
 KIND_LABELS = {"physical": "physical e", "onehot": "one-hot e (nearest slot)"}
@@ -154,7 +154,7 @@ def _goal_lines(rows: list[ZeroShotRow], stat: Stat, top: int) -> list[str]:
             continue
         diff = gen.sr - base.sr
         se = math.hypot(gen.se, base.se)
-        removed = diff / (1.0 - base.sr) if base.sr < 1.0 else None
+        removed = failures_removed(base.sr, gen.sr)
         removed_cell = "–" if removed is None else f"{100 * removed:.0f} %"
         removed_ok = "–" if removed is None else ("met" if removed >= REMOVED_GOAL - 1e-9 else "missed")
         ratio = "–" if spec is None or spec.sr == 0 else f"{gen.sr / spec.sr:.2f}"
