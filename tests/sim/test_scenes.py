@@ -129,3 +129,13 @@ def test_every_detour_task_passes_a_box_the_map_misses():
             assert task is not None
             (sx, _, _), (gx, _, _) = task
             assert (sx - bx) * (gx - bx) < 0, task  # start and goal on opposite sides of the box
+
+
+def test_the_detour_mix_draws_the_training_families_and_the_detour_one_time_in_five():
+    """``training_mix_detour``: the four training families and the detour, each about a fifth."""
+    from collections import Counter
+
+    rng = np.random.default_rng(0)
+    names = Counter(make_scene("training_mix_detour", rng).name for _ in range(250))
+    assert set(names) == {"warehouse_single_rack", "warehouse_multi_rack", "office", "lab", "detour"}
+    assert 0.12 <= names["detour"] / 250 <= 0.28, names

@@ -195,6 +195,18 @@ def training_mix(rng: np.random.Generator) -> Scene:
     return SCENE_FAMILIES[_TRAIN_MIX[int(rng.integers(len(_TRAIN_MIX)))]](rng)
 
 
+_DETOUR_MIX = (*_TRAIN_MIX, "detour")
+
+
+def training_mix_detour(rng: np.random.Generator) -> Scene:
+    """One scene drawn from the training mix plus the ``detour`` corridor (one draw in five).
+
+    The detour is the map-blocked task's failure in one place (a box passed out of view);
+    this mix gives residual PPO that case more often than the four families do.
+    """
+    return SCENE_FAMILIES[_DETOUR_MIX[int(rng.integers(len(_DETOUR_MIX)))]](rng)
+
+
 _WAREHOUSE_MIX = ("warehouse_single_rack", "warehouse_multi_rack")
 
 
@@ -211,6 +223,7 @@ SCENE_FAMILIES: dict[str, Callable[[np.random.Generator], Scene]] = {
     "hospital": hospital,
     "lab": lab,
     "training_mix": training_mix,
+    "training_mix_detour": training_mix_detour,
     "warehouse_mix": warehouse_mix,
     "bend": bend,
     "detour": detour,
