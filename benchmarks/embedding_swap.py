@@ -18,12 +18,11 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import asdict
 from pathlib import Path
 
 from compass import threads
-from compass.eval.cells import evaluate_preset_scene
-from compass.eval.evaluate import format_table, write_report
+from compass.eval.cells import evaluate_factory
+from compass.eval.evaluate import format_table
 from compass.policies.closed_loop import GeneralistPolicy, policy_setup
 from compass.policies.loading import embedding_for, load_generalist
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
@@ -85,22 +84,10 @@ def main() -> None:
         return policy
 
     cfg = get_preset(args.preset)
-    results, records = [], []
-    for scene in cfg.eval.scenes:
-        result, rows = evaluate_preset_scene(
-            make, cfg.eval, camera, robot.name, scene, args.trials, route, show_progress=False
-        )
-        results.append(asdict(result))
-        records += rows
-    report = {
-        "policy": f"{name} ({args.fields} embedding of {other.name})",
-        "embodiment": robot.name,
-        "results": results,
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_report(report, records, args.out)
+    policy = f"{name} ({args.fields} embedding of {other.name})"
+    report = evaluate_factory(make, cfg.eval, camera, robot.name, args.trials, route, policy, args.out)
     print(format_table(report))
-    sr = sum(r["sr"] for r in results) / len(results)
+    sr = sum(r["sr"] for r in report["results"]) / len(report["results"])
     print(
         json.dumps(
             {

@@ -85,6 +85,34 @@ def evaluate_preset_scene(
     )
 
 
+def evaluate_factory(
+    factory: Callable[[NavVecEnv], Policy],
+    cfg: EvalCfg,
+    camera: CameraCfg,
+    embodiment: str,
+    trials: int,
+    route: str,
+    policy: str,
+    out: Path,
+) -> dict[str, Any]:
+    """One policy factory on every ``cfg.scenes`` family in-process; writes ``out`` and its CSV.
+
+    The evaluation cells' tasks (``evaluate_preset_scene``), so the per-trial CSV pairs with a
+    cell's of the same trials (``benchmarks/paired_sr.py``). Returns the report.
+    """
+    results, records = [], []
+    for scene in cfg.scenes:
+        result, rows = evaluate_preset_scene(
+            factory, cfg, camera, embodiment, scene, trials, route, show_progress=False
+        )
+        results.append(asdict(result))
+        records += rows
+    report = {"policy": policy, "embodiment": embodiment, "results": results}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_report(report, records, out)
+    return report
+
+
 def eval_scene_job(
     cfg: EvalCfg,
     camera: CameraCfg,
