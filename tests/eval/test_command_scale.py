@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 
 from compass.eval.cells import eval_scene_job
@@ -85,8 +86,11 @@ def test_the_scaled_policy_scales_each_axis_and_keeps_the_act_signature():
     assert torch.equal(whole.act({}), torch.tensor([[1.0, 2.0, 0.5]] * 4))
 
 
-def test_a_factor_outside_its_range_is_refused_in_one_line(tmp_path):
-    run = scale("follower", "--robot", "h1", "--wz", "0", "--out", str(tmp_path / "x.json"))
-    assert run.returncode == 2
-    assert "--wz: a factor in (0, 2], got 0.0" in run.stderr.strip().splitlines()[-1]
+def test_a_factor_outside_its_range_is_refused_in_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(sys, "argv", ["command_scale.py", "follower", "--robot", "h1", "--wz", "0",
+                                      "--out", str(tmp_path / "x.json")])  # fmt: skip
+    with pytest.raises(SystemExit) as exit_:
+        _module().main()
+    assert exit_.value.code == 2
+    assert "--wz: a factor in (0, 2], got 0.0" in capsys.readouterr().err.strip().splitlines()[-1]
     assert not (tmp_path / "x.json").exists()
