@@ -187,12 +187,17 @@ def detour(rng: np.random.Generator) -> Scene:
     return b.build("detour", wall_height=2.7)
 
 
+def _one_of(families: tuple[str, ...], rng: np.random.Generator) -> Scene:
+    """A scene of one of ``families``, drawn uniformly (every mix draws this way)."""
+    return SCENE_FAMILIES[families[int(rng.integers(len(families)))]](rng)
+
+
 _TRAIN_MIX = ("warehouse_single_rack", "warehouse_multi_rack", "office", "lab")
 
 
 def training_mix(rng: np.random.Generator) -> Scene:
     """One scene drawn from the training mix (warehouse single/multi rack, office, lab)."""
-    return SCENE_FAMILIES[_TRAIN_MIX[int(rng.integers(len(_TRAIN_MIX)))]](rng)
+    return _one_of(_TRAIN_MIX, rng)
 
 
 _DETOUR_MIX = (*_TRAIN_MIX, "detour")
@@ -204,7 +209,7 @@ def training_mix_detour(rng: np.random.Generator) -> Scene:
     The detour is the map-blocked task's failure in one place (a box passed out of view);
     this mix gives residual PPO that case more often than the four families do.
     """
-    return SCENE_FAMILIES[_DETOUR_MIX[int(rng.integers(len(_DETOUR_MIX)))]](rng)
+    return _one_of(_DETOUR_MIX, rng)
 
 
 _WAREHOUSE_MIX = ("warehouse_single_rack", "warehouse_multi_rack")
@@ -212,7 +217,7 @@ _WAREHOUSE_MIX = ("warehouse_single_rack", "warehouse_multi_rack")
 
 def warehouse_mix(rng: np.random.Generator) -> Scene:
     """One warehouse scene (single or multi rack): the paper's warehouse-only training ablation."""
-    return SCENE_FAMILIES[_WAREHOUSE_MIX[int(rng.integers(len(_WAREHOUSE_MIX)))]](rng)
+    return _one_of(_WAREHOUSE_MIX, rng)
 
 
 SCENE_FAMILIES: dict[str, Callable[[np.random.Generator], Scene]] = {
