@@ -119,6 +119,11 @@ def test_the_summary_has_a_row_per_result_file_with_sr_wtt_and_the_mean_over_mai
     assert rows[1] == "| h1 | specialist | 100.0 / 81 | – | 100.0 |"  # no warehouse cell
     assert rows[2].startswith("| carter | generalist-onehot | 0.0 / – |")  # never succeeded: no WTT
     assert "straight-route" not in text  # skipped with straight_trials=0
+    # the title names the cells' route kind (these cells name none: the fixed map route of older files)
+    assert "default task: the route the fixed map route" in text.splitlines()[0]
+    _report(results, "base", "spot", [{**_cell("office", 4, 1.0, 100.0), "route": "replanned"}])
+    text = write_summary(results, tmp_path / "summary.md", "quick", cfg).read_text()
+    assert "replanned on the stale map plus what the robot sensed" in text.splitlines()[0]
 
 
 def test_the_ablation_table_reads_each_variants_file_and_dashes_a_missing_one(results, tmp_path):

@@ -231,7 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     pipeline = commands.add_parser("pipeline", help="run the COMPASS workflow with stage checkpoints")
     pipeline.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
-    pipeline.add_argument("--root", type=_out_dir, default=None, help="output folder (default runs/<preset>)")
+    pipeline.add_argument(
+        "--root", type=_out_dir, default=None, help="parent of the run folder ROOT/<preset> (default runs)"
+    )
     pipeline.add_argument("--force", default=None, help="redo this stage (later stages keep their outputs)")
     pipeline.add_argument(
         "--ablations",

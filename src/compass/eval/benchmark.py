@@ -171,7 +171,7 @@ def write_benchmark(
 ) -> Path:
     """Write table.md, results.json and the bar plots; returns the table path.
 
-    The table has the default task (routes planned on the building's map) and, when
+    The table has the default task (the route the cells name, ``ROUTE_TITLES``) and, when
     ``results_dir/straight`` holds reports, the paper's straight-route task on
     ``straight_scenes`` (default: ``scenes``) for the comparison with its Table 1; each with
     its clear/blocked split. Plots of the straight task go to ``out_dir/straight``.
@@ -325,7 +325,7 @@ def write_summary(results_dir: Path, out: Path, preset: str, cfg: EvalCfg) -> Pa
         + f" | mean SR ({len(scenes)} families) |",
         "|---|---|" + "---|" * (len(scenes) + len(held) + 1),
     ]
-    lines[0] += " — default task: routes planned on the building's map"
+    lines[0] += f" — default task: the route {_route_title(collect(results_dir))}"
     lines += _summary_rows(results_dir, cfg.embodiments, scenes, held)
     if cfg.straight_trials_per_cell > 0:
         lines += [
