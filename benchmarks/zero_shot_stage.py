@@ -13,6 +13,7 @@ pool they started on.
     python benchmarks/zero_shot_stage.py --root runs/zsb/standard --embedding-noise 0.05 --body-policy specialists \
         --iterations 60 --bodies 16 --rl-pool-size 16
     python benchmarks/zero_shot_stage.py --root runs/zss/standard --body-policy shared
+    python benchmarks/zero_shot_stage.py --root runs/zse/standard --estimator-tracking-share 0.5
 """
 
 from __future__ import annotations
@@ -50,6 +51,11 @@ def main() -> None:
         help="ZeroShotCfg.body_policy: what drives the bodies",
     )
     parser.add_argument("--shared-iterations", type=int, help="ZeroShotCfg.shared_iterations")
+    parser.add_argument(
+        "--estimator-tracking-share",
+        type=float,
+        help="ZeroShotCfg.estimator.tracking_share: the body estimator's share of tracking drives",
+    )
     parser.add_argument("--workers", type=int, default=available_cpus())
     args = parser.parse_args()
     if not (args.root / "il").is_dir():
@@ -67,6 +73,8 @@ def main() -> None:
             zs = replace(zs, body_policy=args.body_policy)
         if args.shared_iterations is not None:
             zs = replace(zs, shared_iterations=args.shared_iterations)
+        if args.estimator_tracking_share is not None:
+            zs = replace(zs, estimator=replace(zs.estimator, tracking_share=args.estimator_tracking_share))
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     rl = base.rl if args.rl_pool_size is None else replace(base.rl, pool_size=args.rl_pool_size)

@@ -10,7 +10,7 @@ import torch
 from compass.models.body_estimator import ESTIMATED, HISTORY, estimate, to_units
 from compass.sim.bodies import sample_bodies
 from compass.sim.embodiments import get_embodiment
-from compass.train.body_estimator import dataset, drive, train_estimator
+from compass.train.body_estimator import TRACKING_SLEW, TRACKING_SPAN, dataset, drive, train_estimator
 from compass.train.config import EstimatorCfg
 
 
@@ -45,9 +45,45 @@ def test_the_estimator_reads_held_out_bodies_better_than_their_mean():
     )
 
 
+def test_a_tracking_drive_ramps_smoothly_and_starts_mid_motion():
+    h1 = get_embodiment("h1")
+    hist = drive(h1, 16, torch.Generator().manual_seed(0), tracking=True)
+    assert hist.shape == (16, HISTORY, 6)
+    cmd = hist[:, :, :3]
+    top = torch.tensor([s[1] for s in TRACKING_SLEW])
+    assert (cmd.diff(dim=1).abs() <= top + 1e-6).all()  # ramps at most its slew a step
+    assert (cmd[:, 0].abs().sum(1) > 0).float().mean() > 0.8  # most windows start moving
+    for axis, (lo, hi) in enumerate(TRACKING_SPAN):
+        assert lo - 1e-6 <= float(cmd[..., axis].min()) and float(cmd[..., axis].max()) <= hi + 1e-6
+    calib = dataset([h1], 8, seed=4)[0]
+    mixed = dataset([h1], 8, seed=4, tracking_share=0.5)[0]
+    torch.testing.assert_close(mixed[:4], dataset([h1], 4, seed=4)[0])  # calibration drives first
+    assert not torch.equal(mixed[4:], calib[4:])
+
+
+def test_tracking_drives_teach_the_estimator_what_a_policy_sends():
+    """Read from smooth commands, an estimator trained on steps alone misses the delay (it read
+    H1's closed-loop commands as no delay at all); one trained on both kinds reads it."""
+    small = {"bodies": 96, "drives": 16, "steps": 800}
+    steps_only = train_estimator(EstimatorCfg(**small))
+    both = train_estimator(EstimatorCfg(**small, tracking_share=0.5))
+    held = sample_bodies(32, seed=99)
+    x, y = dataset(held, 8, seed=5, tracking_share=1.0)
+    truth = y.view(len(held), 8, -1)[:, 0]
+    i = ESTIMATED.index("command_delay_steps")
+    errors = []
+    for model in (steps_only, both):
+        with torch.no_grad():
+            pred = model(x).view(len(held), 8, -1).mean(1).clamp(0, 1)
+        errors.append(float((pred - truth)[:, i].abs().mean()))
+    assert errors[1] < 0.7 * errors[0], errors
+
+
 def test_bad_estimator_config_is_refused():
     with pytest.raises(ValueError, match="bodies, drives, steps and batch_size"):
         EstimatorCfg(drives=0)
+    with pytest.raises(ValueError, match="tracking_share must be in"):
+        EstimatorCfg(tracking_share=1.5)
 
 
 def test_a_saved_estimator_loads_back_and_its_onnx_reads_the_same(tmp_path):

@@ -150,6 +150,8 @@ def _estimator(cfg: PipelineCfg, root: Path) -> bool:
     ckpt = folder / CHECKPOINT
     if ckpt.is_file():
         had = torch.load(ckpt, weights_only=True).get("cfg")
+        if isinstance(had, dict):  # estimators trained before tracking drives had none
+            had = {"tracking_share": 0.0, **had}
         if had != want:
             raise ConfigError(
                 f"{folder}: trained with another estimator config ({', '.join(changed_fields(had, want))}); "

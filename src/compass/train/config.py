@@ -221,7 +221,12 @@ class EstimatorCfg:
     lr: float = 1e-3
     hidden: tuple[int, ...] = (256, 256)
     seed: int = 0
+    tracking_share: float = 0.0
+    """Share of each body's drives that are tracking drives (smooth commands, as a policy
+    sends), the rest calibration drives (``compass.train.body_estimator.drive``)."""
 
     def __post_init__(self) -> None:
         if min(self.bodies, self.drives, self.steps, self.batch_size) < 1:
             raise ValueError("estimator: bodies, drives, steps and batch_size must be >= 1")
+        if not 0.0 <= self.tracking_share <= 1.0:
+            raise ValueError(f"estimator: tracking_share must be in [0, 1], got {self.tracking_share}")
