@@ -1,13 +1,24 @@
 """A physical-e generalist on a robot, with its embedding declared or estimated (prints JSON).
 
-Trains the body estimator (``compass.models.body_estimator``, its defaults), estimates the
-robot's dynamic fields from its drives, and evaluates the generalist on the true robot with
-the embedding of a copy whose dynamic fields are the estimate, on the preset's evaluation
-cells (envs, seed, pool, trials per family). It writes that cell's per-trial CSV and prints
-the estimate and the SR beside the declared embedding's cell, paired trial by trial (the
-result JSON is written beside the CSV).
+Trains the body estimator (``compass.models.body_estimator``, its defaults but
+``--tracking-share``) and evaluates the generalist on the true robot, on the preset's
+evaluation cells (envs, seed, pool, trials per family), with the dynamic fields of its
+embedding estimated in one of two ways:
+
+- from calibration drives of the robot (the default): one estimate before the evaluation;
+- ``--online``: the estimator's running reading of the generalist's own commands and the
+  executed velocity in each episode (``GeneralistPolicy``), as ``Navigator`` and the zero-shot
+  stage use it.
+
+It writes that cell's per-trial CSV and prints the estimate (``--online``: the mean reading
+over the envs) and the SR beside the declared embedding's cell, paired trial by trial (the
+result JSON is written beside the CSV). The declared cell is the run's own
+(``results/generalist-physical_<robot>.csv``); a run without it gets one evaluated beside
+``--out`` (``<out>_declared.csv``).
 
     python benchmarks/estimated_embedding.py --run runs/standard --robot digit --out est_digit.csv
+    python benchmarks/estimated_embedding.py --run runs/standard --robot h1 --online \
+        --tracking-share 0.5 --out est_h1.csv
 """
 
 from __future__ import annotations
@@ -16,6 +27,7 @@ import argparse
 import csv
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -23,11 +35,13 @@ import torch
 from compass.eval.benchmark import paired_difference
 from compass.eval.cells import evaluate_preset_scene
 from compass.models.body_estimator import estimate, to_units
-from compass.policies.closed_loop import GeneralistPolicy
+from compass.policies.closed_loop import GeneralistPolicy, KeptPolicies, Policy
 from compass.policies.loading import load
 from compass.presets import PRESETS
 from compass.sim.camera import CameraCfg
 from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.sim.env import NavVecEnv
+from compass.sim.estimation import ESTIMATED, mean_reading
 from compass.train.body_estimator import dataset, train_estimator
 from compass.train.config import EstimatorCfg
 
@@ -55,47 +69,69 @@ def main() -> None:
     parser.add_argument("--robot", default="digit")
     parser.add_argument("--preset", default="standard")
     parser.add_argument("--out", type=Path, required=True, help="per-trial CSV of the estimated cell")
+    parser.add_argument("--online", action="store_true", help="the running estimate in each episode")
+    parser.add_argument(
+        "--tracking-share",
+        type=float,
+        default=EstimatorCfg.tracking_share,
+        help="EstimatorCfg.tracking_share",
+    )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     cfg = PRESETS[args.preset].eval
     body = get_embodiment(args.robot)
-    est_cfg = EstimatorCfg()
+    est_cfg = EstimatorCfg(tracking_share=args.tracking_share)
     model = train_estimator(est_cfg)
-    est = to_units(estimate(model, dataset([body], est_cfg.drives, seed=2000)[0]))
-    seen = with_dynamics(body, est)
     loaded = load(args.run / "generalist_physical")
     assert loaded.generalist is not None
     gen = loaded.generalist
-    camera = CameraCfg(loaded.base.cfg.image_height, loaded.base.cfg.image_width)
-    records, results = [], []
-    for scene in cfg.scenes:
-        result, rows = evaluate_preset_scene(
-            lambda env: GeneralistPolicy(gen, loaded.base, seen, env.num_envs),
-            cfg,
-            camera,
-            args.robot,
-            scene,
-            cfg.trials_for(scene),
-            loaded.route,
+    if args.online:
+        kept = KeptPolicies(
+            lambda env: GeneralistPolicy(gen, loaded.base, body, env.num_envs, model, ESTIMATED)
         )
-        records += rows
-        results.append(dataclasses.asdict(result))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    with args.out.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(records[0]))
-        writer.writeheader()
-        writer.writerows(records)
-    args.out.with_suffix(".json").write_text(json.dumps({"results": results}, indent=1) + "\n")
+        make = kept.make
+    else:
+        est = to_units(estimate(model, dataset([body], est_cfg.drives, seed=2000)[0]))
+        seen = with_dynamics(body, est)
+        make = lambda env: GeneralistPolicy(gen, loaded.base, seen, env.num_envs)  # noqa: E731
+    camera = CameraCfg(loaded.base.cfg.image_height, loaded.base.cfg.image_width)
+
+    def cells(factory: Callable[[NavVecEnv], Policy], out: Path) -> list[dict]:
+        """The preset's cells of ``args.robot`` under ``factory``, written to ``out`` (CSV, JSON)."""
+        records, results = [], []
+        for scene in cfg.scenes:
+            result, rows = evaluate_preset_scene(
+                factory, cfg, camera, args.robot, scene, cfg.trials_for(scene), loaded.route
+            )
+            records += rows
+            results.append(dataclasses.asdict(result))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with out.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(records[0]))
+            writer.writeheader()
+            writer.writerows(records)
+        out.with_suffix(".json").write_text(json.dumps({"results": results}, indent=1) + "\n")
+        return records
+
+    records = cells(make, args.out)
+    if args.online:
+        _, est = mean_reading(kept.estimates())
     declared = args.run / "results" / f"generalist-physical_{args.robot}.csv"
+    if not declared.is_file():  # a run without its generalist evaluation: the declared cell here
+        declared = args.out.with_name(f"{args.out.stem}_declared.csv")
+        cells(lambda env: GeneralistPolicy(gen, loaded.base, body, env.num_envs), declared)
     sr = 100.0 * sum(bool(r["success"]) for r in records) / len(records)
-    diff = paired_difference(declared, args.out, list(cfg.scenes)) if declared.is_file() else None
+    diff = paired_difference(declared, args.out, list(cfg.scenes))
     print(
         json.dumps(
             {
                 "robot": args.robot,
+                "online": args.online,
+                "tracking_share": args.tracking_share,
                 "estimated": {k: round(v, 3) for k, v in est.items()},
                 "sr_estimated": round(sr, 1),
+                "declared": str(declared),
                 "paired_vs_declared": dataclasses.asdict(diff) if diff is not None else None,
             }
         )
