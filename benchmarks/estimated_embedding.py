@@ -13,8 +13,8 @@ embedding estimated in one of two ways:
 It writes that cell's per-trial CSV and prints the estimate (``--online``: the mean reading
 over the envs) and the SR beside the declared embedding's cell, paired trial by trial (the
 result JSON is written beside the CSV). The declared cell is the run's own
-(``results/generalist-physical_<robot>.csv``); a run without it gets one evaluated beside
-``--out`` (``<out>_declared.csv``).
+(``results/generalist-physical_<robot>.csv``) or ``--declared``; without either, one is
+evaluated beside ``--out`` (``<out>_declared.csv``).
 
     python benchmarks/estimated_embedding.py --run runs/standard --robot digit --out est_digit.csv
     python benchmarks/estimated_embedding.py --run runs/standard --robot h1 --online \
@@ -69,6 +69,12 @@ def main() -> None:
     parser.add_argument("--robot", default="digit")
     parser.add_argument("--preset", default="standard")
     parser.add_argument("--out", type=Path, required=True, help="per-trial CSV of the estimated cell")
+    parser.add_argument(
+        "--declared",
+        type=Path,
+        default=None,
+        help="the declared cell's CSV (default: the run's, or evaluated)",
+    )
     parser.add_argument("--online", action="store_true", help="the running estimate in each episode")
     parser.add_argument(
         "--tracking-share",
@@ -117,7 +123,7 @@ def main() -> None:
     records = cells(make, args.out)
     if args.online:
         _, est = mean_reading(kept.estimates())
-    declared = args.run / "results" / f"generalist-physical_{args.robot}.csv"
+    declared = args.declared or args.run / "results" / f"generalist-physical_{args.robot}.csv"
     if not declared.is_file():  # a run without its generalist evaluation: the declared cell here
         declared = args.out.with_name(f"{args.out.stem}_declared.csv")
         cells(lambda env: GeneralistPolicy(gen, loaded.base, body, env.num_envs), declared)
