@@ -90,6 +90,13 @@ def test_write_benchmark_writes_the_table_results_json_and_plots(results, tmp_pa
     assert not (out / "straight").exists()
 
 
+def test_a_run_before_its_first_evaluation_gets_an_empty_table_and_no_plots(tmp_path):
+    (tmp_path / "results").mkdir()
+    table = write_benchmark(tmp_path / "results", tmp_path / "out", SCENES, ["h1"])
+    assert table.is_file() and "| h1 |" not in table.read_text()
+    assert not (tmp_path / "out" / "sr.png").exists()
+
+
 def test_the_straight_route_task_gets_its_own_section_cells_and_plots(results, tmp_path):
     _report(results / "straight", "base", "h1", [_cell("office", 8, 0.125, 640.0)])
     out = tmp_path / "report"

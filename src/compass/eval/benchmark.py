@@ -129,9 +129,14 @@ def route_split_markdown(
 def bar_plots(
     cells: list[dict[str, Any]], scenes: list[str], embodiments: list[str], out_dir: Path
 ) -> list[Path]:
-    """sr.png and wtt.png: grouped bars per robot, one bar per model, one panel per scene."""
-    paths = []
+    """sr.png and wtt.png: grouped bars per robot, one bar per model, one panel per scene.
+
+    No plots (an empty list) when no cell has a model: a run before its first evaluation.
+    """
+    paths: list[Path] = []
     models = [m for m in MODEL_ORDER if any(c["model"] == m for c in cells)]
+    if not models:
+        return paths
     index = {(c["model"], c["embodiment"], c["scene"]): c for c in cells}
     for metric, label in (("sr", "success rate"), ("wtt", "weighted travel time (640 trials)")):
         fig, axes = plt.subplots(1, len(scenes), figsize=(4.2 * len(scenes), 3.4), sharey=True, squeeze=False)
