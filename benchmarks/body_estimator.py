@@ -15,7 +15,7 @@ Digit, which has no specialist, replays H1's), fed through the robot's locomotio
 deployment.
 
     python benchmarks/body_estimator.py
-    python benchmarks/body_estimator.py --tracking-share 0.5 --replay runs/standard
+    python benchmarks/body_estimator.py --tracking-share 0 --replay runs/standard   # calibration drives only
     python benchmarks/body_estimator.py --bodies 768 --steps 6000 --held-out 192
 """
 

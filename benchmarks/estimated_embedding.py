@@ -18,7 +18,7 @@ evaluated beside ``--out`` (``<out>_declared.csv``).
 
     python benchmarks/estimated_embedding.py --run runs/standard --robot digit --out est_digit.csv
     python benchmarks/estimated_embedding.py --run runs/standard --robot h1 --online \
-        --tracking-share 0.5 --out est_h1.csv
+        --tracking-share 0 --out est_h1.csv   # an estimator of calibration drives only
 """
 
 from __future__ import annotations

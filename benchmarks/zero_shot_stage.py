@@ -13,7 +13,7 @@ pool they started on.
     python benchmarks/zero_shot_stage.py --root runs/zsb/standard --embedding-noise 0.05 --body-policy specialists \
         --iterations 60 --bodies 16 --rl-pool-size 16
     python benchmarks/zero_shot_stage.py --root runs/zss/standard --body-policy shared
-    python benchmarks/zero_shot_stage.py --root runs/zse/standard --estimator-tracking-share 0.5
+    python benchmarks/zero_shot_stage.py --root runs/zse/standard --estimator-tracking-share 0
 """
 
 from __future__ import annotations

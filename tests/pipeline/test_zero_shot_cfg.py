@@ -44,3 +44,30 @@ def test_the_shared_policy_is_evaluated_only_when_there_are_bodies_to_train_it(t
         if not expected:  # and no policy is trained for the bodies there are none of
             _body_data_jobs(cfg, tmp_path, body_files(cfg, tmp_path), _Clock(tmp_path / "t.json"), Workers())
             assert not (tmp_path / "zero_shot" / "rl").exists()
+
+
+def test_a_new_estimator_drops_cells_an_earlier_one_read_and_another_config_is_refused(tmp_path):
+    import torch
+
+    from compass.pipeline.zero_shot import _estimator, estimator_folder, on_estimate
+
+    base = get_preset("quick")
+    cfg = replace(base, zero_shot=True)
+    stale = [g.result(tmp_path, estimated=True) for g in on_estimate(cfg)]
+    assert stale
+    for path in stale:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("{}")
+        path.with_suffix(".csv").write_text("")
+    assert _estimator(cfg, tmp_path)  # trained: the cells of the deleted one are gone
+    assert not any(p.exists() or p.with_suffix(".csv").exists() for p in stale)
+    assert not _estimator(cfg, tmp_path)  # the same config: kept
+    est = replace(cfg.zero_shot_cfg.estimator, tracking_share=0.0)
+    other = replace(cfg, zero_shot_cfg=replace(cfg.zero_shot_cfg, estimator=est))
+    with pytest.raises(ConfigError, match="tracking_share"):
+        _estimator(other, tmp_path)
+    ckpt = next(estimator_folder(tmp_path).glob("*.pt"))  # one saved before tracking drives existed
+    saved = torch.load(ckpt, weights_only=True)
+    saved["cfg"] = {k: v for k, v in saved["cfg"].items() if k != "tracking_share"}
+    torch.save(saved, ckpt)
+    assert not _estimator(other, tmp_path)  # read as calibration drives only

@@ -65,7 +65,7 @@ def test_tracking_drives_teach_the_estimator_what_a_policy_sends():
     """Read from smooth commands, an estimator trained on steps alone misses the delay (it read
     H1's closed-loop commands as no delay at all); one trained on both kinds reads it."""
     small = {"bodies": 96, "drives": 16, "steps": 800}
-    steps_only = train_estimator(EstimatorCfg(**small))
+    steps_only = train_estimator(EstimatorCfg(**small, tracking_share=0.0))
     both = train_estimator(EstimatorCfg(**small, tracking_share=0.5))
     held = sample_bodies(32, seed=99)
     x, y = dataset(held, 8, seed=5, tracking_share=1.0)

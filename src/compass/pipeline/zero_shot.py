@@ -143,7 +143,11 @@ def estimator_folder(root: Path) -> Path:
 
 
 def _estimator(cfg: PipelineCfg, root: Path) -> bool:
-    """Train the stage's body estimator once (whether it did), or refuse one of another config."""
+    """Train the stage's body estimator once (whether it did), or refuse one of another config.
+
+    A newly trained estimator first removes the estimated-embedding cells already there: they
+    were read by an estimator since deleted.
+    """
     if not on_estimate(cfg):
         return False
     folder, want = estimator_folder(root), dataclasses.asdict(cfg.zero_shot_cfg.estimator)
@@ -158,6 +162,10 @@ def _estimator(cfg: PipelineCfg, root: Path) -> bool:
                 "delete it to train it again, or give this config its own --root"
             )
         return False
+    for g in on_estimate(cfg):  # cells a deleted estimator left would mix two estimators in one table
+        out = g.result(root, estimated=True)
+        out.unlink(missing_ok=True)
+        out.with_suffix(".csv").unlink(missing_ok=True)
     save_estimator(train_estimator(cfg.zero_shot_cfg.estimator), cfg.zero_shot_cfg.estimator, folder)
     return True
 

@@ -221,9 +221,11 @@ class EstimatorCfg:
     lr: float = 1e-3
     hidden: tuple[int, ...] = (256, 256)
     seed: int = 0
-    tracking_share: float = 0.0
+    tracking_share: float = 0.5
     """Share of each body's drives that are tracking drives (smooth commands, as a policy
-    sends), the rest calibration drives (``compass.train.body_estimator.drive``)."""
+    sends), the rest calibration drives (``compass.train.body_estimator.drive``). On calibration
+    drives alone (0) it reads a policy's own commands as no delay and twice the acceleration
+    limit (``docs/experiments.md``)."""
 
     def __post_init__(self) -> None:
         if min(self.bodies, self.drives, self.steps, self.batch_size) < 1:
