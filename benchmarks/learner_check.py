@@ -20,7 +20,10 @@ office tasks' failure in one place; ``compass.sim.scenes.families.detour``).
 Carter in the ``bend`` scene, a small world model). The reduced form the test suite runs:
 
     python benchmarks/learner_check.py --tiny-base runs/small0 --out runs/small0/rl --iterations 30 \
-        --num-envs 32 --trials 32 --no-follower --threads 1 [--tiny-base-seed 1]
+        --trials 32 --no-follower --threads 1 [--tiny-base-seed 1]
+
+``--num-envs 32`` gives the half batch the test first ran at; ``--set`` changes the residual's
+PPO (``--set steps_per_env=64``, ``--set schedule=fixed``).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from compass import threads
+from compass.config import ConfigError, override
 from compass.data.config import RecordCfg
 from compass.data.demos import record_demos
 from compass.eval.config import EvalCfg
@@ -145,9 +149,13 @@ def run(
     eval_envs: int = EVAL_ENVS,
     follower: bool = True,
     scene: str = SCENE,
+    sets: tuple[str, ...] = (),
 ) -> dict[str, Any]:
-    """Train the residual on ``scene`` from ``base`` and evaluate base, follower and specialist."""
-    cfg = ppo_cfg(preset, embodiment, iterations, num_envs, scene)
+    """Train the residual on ``scene`` from ``base`` and evaluate base, follower and specialist.
+
+    ``sets``: ``KEY=VALUE`` overrides of the residual's ``ResidualPPOCfg`` (``--set``).
+    """
+    cfg = override(ppo_cfg(preset, embodiment, iterations, num_envs, scene), sets)
     curve: list[float] = []
     t = time.perf_counter()
     train_residual(
@@ -205,9 +213,20 @@ def main() -> None:
     parser.add_argument(
         "--compare", action="append", default=[], help="also evaluate this policy run folder (repeatable)"
     )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a ResidualPPOCfg field, e.g. --set steps_per_env=64 --set schedule=fixed",
+    )
     args = parser.parse_args()
     if args.iterations < 1 or args.trials < 1:
         parser.error("need --iterations >= 1 and --trials >= 1")
+    try:
+        override(ppo_cfg(args.preset, args.embodiment, args.iterations, args.num_envs, args.scene), args.set)
+    except (ConfigError, ValueError) as e:
+        parser.error(str(e))
     threads.configure(args.threads)
     base: str | Path = args.base
     if args.tiny_base:
@@ -224,6 +243,7 @@ def main() -> None:
         num_envs=args.num_envs,
         follower=not args.no_follower,
         scene=args.scene,
+        sets=tuple(args.set),
     )
     for policy in args.compare:
         report[policy] = evaluate(policy, args.embodiment, args.trials, EVAL_ENVS, args.scene)

@@ -1,8 +1,10 @@
 """The controlled learner test, reduced (``benchmarks/learner_check.py``): residual PPO must learn the bend.
 
 A small base of Carter's teacher demonstrations in the ``bend`` scene (96 episodes, 1000 IL
-steps) drives a laggy H1 (circle footprint) into the corner on many of its tasks; 30 PPO iterations of 32 envs
-on the bend must remove a large share of those failures (about 2-3 minutes on one core). A learner that cannot use its inputs, or whose rewards or value targets are
+steps) drives a laggy H1 (circle footprint) into the corner on many of its tasks; 30 PPO iterations on the bend,
+with the preset's batch (64 envs x 32 steps), must remove a large share of those failures (about 3 minutes on
+one core). Half that batch (32 envs) left the last iterate unstable: from one base, 72 % SR at iteration 40 and
+38 % at 60 (docs/experiments.md). A learner that cannot use its inputs, or whose rewards or value targets are
 broken, fails this in a few minutes instead of after an hour-long standard run.
 """
 
@@ -35,13 +37,11 @@ def circle_h1(folder: Path) -> Path:
 def test_residual_ppo_learns_the_bend_from_a_small_base(tmp_path):
     base = learner_check.train_small_base(tmp_path / "base", episodes=96, il_steps=1000)
     robot = str(circle_h1(tmp_path))
-    report = learner_check.run(
-        base, robot, tmp_path / "rl", iterations=30, trials=32, num_envs=32, follower=False
-    )
+    report = learner_check.run(base, robot, tmp_path / "rl", iterations=30, trials=32, follower=False)
     before, after = report["base"], report["specialist"]
     # the base is in the regime the test is about: it reaches the goal sometimes and collides
-    # often (measured: 37.5 % SR, 47 % collisions; a base that never succeeds, as seed 2's
-    # did, leaves the 0.1-std residual nothing to refine, docs/experiments.md)
+    # often (measured on a Zen 5 CPU: 34.4 % SR, 53 % collisions; a base that never succeeds,
+    # as seed 2's did, leaves the 0.1-std residual nothing to refine, docs/experiments.md)
     assert 0.15 <= before["sr"] <= 0.6 and before["collision_rate"] >= 0.3, before
-    assert after["sr"] >= before["sr"] + 0.2, (before, after)  # measured: 37.5 -> 75.0 %
-    assert after["collision_rate"] <= before["collision_rate"] - 0.1, (before, after)  # 47 -> 25 %
+    assert after["sr"] >= before["sr"] + 0.2, (before, after)  # measured: 34.4 -> 87.5 %
+    assert after["collision_rate"] <= before["collision_rate"] - 0.1, (before, after)  # 53 -> 12.5 %
