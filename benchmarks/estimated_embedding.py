@@ -24,7 +24,6 @@ evaluated beside ``--out`` (``<out>_declared.csv``).
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import json
 from collections.abc import Callable
@@ -34,6 +33,7 @@ import torch
 
 from compass.eval.benchmark import paired_difference
 from compass.eval.cells import evaluate_preset_scene
+from compass.eval.evaluate import write_report
 from compass.models.body_estimator import estimate, to_units
 from compass.policies.closed_loop import GeneralistPolicy, KeptPolicies, Policy
 from compass.policies.loading import load
@@ -68,7 +68,7 @@ def main() -> None:
     parser.add_argument("--run", type=Path, required=True, help="a pipeline run folder")
     parser.add_argument("--robot", default="digit")
     parser.add_argument("--preset", default="standard")
-    parser.add_argument("--out", type=Path, required=True, help="per-trial CSV of the estimated cell")
+    parser.add_argument("--out", type=Path, required=True, help="per-trial CSV (.csv) of the estimated cell")
     parser.add_argument(
         "--declared",
         type=Path,
@@ -104,7 +104,7 @@ def main() -> None:
     camera = CameraCfg(loaded.base.cfg.image_height, loaded.base.cfg.image_width)
 
     def cells(factory: Callable[[NavVecEnv], Policy], out: Path) -> list[dict]:
-        """The preset's cells of ``args.robot`` under ``factory``, written to ``out`` (CSV, JSON)."""
+        """The preset's cells of ``args.robot`` under ``factory``: per-trial CSV ``out``, JSON beside it."""
         records, results = [], []
         for scene in cfg.scenes:
             result, rows = evaluate_preset_scene(
@@ -113,11 +113,8 @@ def main() -> None:
             records += rows
             results.append(dataclasses.asdict(result))
         out.parent.mkdir(parents=True, exist_ok=True)
-        with out.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(records[0]))
-            writer.writeheader()
-            writer.writerows(records)
-        out.with_suffix(".json").write_text(json.dumps({"results": results}, indent=1) + "\n")
+        report = {"policy": loaded.name, "embodiment": args.robot, "results": results}
+        write_report(report, records, out.with_suffix(".json"))  # and the CSV beside it
         return records
 
     records = cells(make, args.out)
