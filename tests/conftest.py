@@ -27,10 +27,12 @@ from compass.train.distill import train_distill
 from compass.train.il import train_il
 from compass.train.residual_rl import train_residual
 
-torch.set_num_threads(1)
 _XDIST_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
 if _XDIST_WORKERS > 1:  # ``make test`` runs ``pytest -n 2``: each worker sizes its pools to its share
     os.environ.setdefault(threads.ENV_VAR, str(max(1, threads.available_cpus() // _XDIST_WORKERS)))
+# PyTorch's and numba's pools together (one thread, or the worker's share): numba resets the
+# OpenMP pool PyTorch shares to its own count at each camera frame (compass.threads)
+threads.configure(int(os.environ.get(threads.ENV_VAR, "").strip() or 1))
 
 TINY = WorldModelCfg(
     image_height=32,

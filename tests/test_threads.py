@@ -35,6 +35,21 @@ def test_configure_sizes_every_pool_and_restores(monkeypatch):
         threads._configured = None
 
 
+def test_a_camera_frame_keeps_the_configured_pools_and_fixed_restores_them():
+    from compass.sim import _kernels
+
+    def frame() -> None:  # one parallel numba launch, as each camera render makes
+        rays, pos, rot = np.ones((8, 3)), np.zeros((4, 3)), np.tile(np.eye(3), (4, 1, 1))
+        _kernels.world_rays_kernel(rays, pos, rot, np.zeros((32, 3)), np.zeros((32, 3)))
+
+    before = torch.get_num_threads(), numba.get_num_threads(), threads._configured, threads._fixed
+    with threads.fixed(1) as n:
+        frame()
+        assert n == 1 and torch.get_num_threads() == 1 and numba.get_num_threads() == 1
+        assert threads.adapt() == 1  # fixed: never adapted
+    assert (torch.get_num_threads(), numba.get_num_threads(), threads._configured, threads._fixed) == before
+
+
 def test_the_cpus_are_the_affinity_mask():
     assert threads.available_cpus() == len(os.sched_getaffinity(0))
 

@@ -7,11 +7,21 @@ sleep (``compass.SPIN_COUNT``, set in ``compass/__init__.py`` before OpenMP load
 ``adapt`` gives PyTorch's and numba's pools up to other busy processes (the ray engine's is
 sized once). ONNX Runtime sessions (``Navigator``) take their own ``threads`` argument, 1 by
 default: one control step is small.
+
+PyTorch and numba are always sized together. numba's ``omp`` threading layer shares OpenMP
+(libgomp) with PyTorch and sets the OpenMP team size to numba's own count at every parallel
+launch (each camera render), so ``torch.set_num_threads(1)`` alone lasted until the first
+frame: PyTorch then ran on numba's default of every CPU, and a run's numbers depended on
+whether something earlier in the process had called ``configure`` (the learner test drew
+another small base alone than in the suite, docs/experiments.md). Use ``configure`` or
+``fixed``, never one pool's own setter.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 ENV_VAR = "COMPASS_THREADS"
@@ -62,6 +72,22 @@ def configure(threads: int | None = None) -> int:
     numba.set_num_threads(min(n, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     _configured = n
     return n
+
+
+@contextmanager
+def fixed(threads: int) -> Iterator[int]:
+    """``configure(threads)`` for the ``with`` block, then the pools and settings as they were."""
+    global _configured, _fixed
+    import numba
+    import torch
+
+    saved = _configured, _fixed, torch.get_num_threads(), numba.get_num_threads()
+    try:
+        yield configure(threads)
+    finally:
+        _configured, _fixed = saved[0], saved[1]
+        torch.set_num_threads(saved[2])
+        numba.set_num_threads(saved[3])
 
 
 def pool_threads() -> int:

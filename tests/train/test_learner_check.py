@@ -13,6 +13,8 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+from compass import threads
+
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "learner_check.py"
 _spec = importlib.util.spec_from_file_location("learner_check", SCRIPT)
 assert _spec is not None and _spec.loader is not None
@@ -35,9 +37,10 @@ def circle_h1(folder: Path) -> Path:
 
 
 def test_residual_ppo_learns_the_bend_from_a_small_base(tmp_path):
-    base = learner_check.train_small_base(tmp_path / "base", episodes=96, il_steps=1000)
     robot = str(circle_h1(tmp_path))
-    report = learner_check.run(base, robot, tmp_path / "rl", iterations=30, trials=32, follower=False)
+    with threads.fixed(1):  # the same small base alone, in the suite and beside any other file
+        base = learner_check.train_small_base(tmp_path / "base", episodes=96, il_steps=1000)
+        report = learner_check.run(base, robot, tmp_path / "rl", iterations=30, trials=32, follower=False)
     before, after = report["base"], report["specialist"]
     # the base is in the regime the test is about: it reaches the goal sometimes and collides
     # often (measured on a Zen 5 CPU: 34.4 % SR, 53 % collisions; a base that never succeeds,
