@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from compass import threads
 from compass.data.specialists import load_specialist_data
 from compass.interface import CONTROL_HZ
 from compass.models.body_estimator import (
@@ -108,7 +109,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    threads.configure(args.threads)  # PyTorch and numba together (compass.threads)
     try:
         cfg = EstimatorCfg(
             bodies=args.bodies,

@@ -29,8 +29,7 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
-import torch
-
+from compass import threads
 from compass.eval.benchmark import paired_difference
 from compass.eval.cells import evaluate_preset_scene
 from compass.eval.evaluate import write_report
@@ -84,7 +83,7 @@ def main() -> None:
     )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    threads.configure(args.threads)  # PyTorch and numba together (compass.threads)
     cfg = PRESETS[args.preset].eval
     body = get_embodiment(args.robot)
     est_cfg = EstimatorCfg(tracking_share=args.tracking_share)
