@@ -123,3 +123,15 @@ def test_busy_elsewhere_sees_a_busy_process_and_not_this_one():
         hog.wait()
     assert own is not None and hogged is not None
     assert hogged > own + 0.3  # the busy loop used a good part of a core while this one slept
+
+
+def test_the_machine_is_named_with_its_cpu_generation(tmp_path, monkeypatch):
+    info = tmp_path / "cpuinfo"
+    cpu = "processor\t: {n}\ncpu family\t: 26\nmodel\t\t: 2\nmodel name\t: AMD EPYC\n\n"
+    info.write_text(cpu.format(n=0) + cpu.format(n=1).replace("26", "25"))
+    monkeypatch.setattr(threads, "CPUINFO", info)
+    assert (
+        threads.machine_summary() == f"{os.cpu_count()} cores, AMD EPYC (family 26 model 2)"
+    )  # the first CPU's
+    info.write_text("processor\t: 0\nmodel name\t: Some CPU\n")
+    assert threads.machine_summary() == f"{os.cpu_count()} cores, Some CPU"

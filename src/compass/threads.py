@@ -30,6 +30,7 @@ _fixed = False
 """``configure`` was given a count (``--threads``): never adapted (nor is ``COMPASS_THREADS``)."""
 _checked_at = -float("inf")
 ADAPT_EVERY_S = 2.0
+CPUINFO = Path("/proc/cpuinfo")
 
 
 def available_cpus() -> int:
@@ -179,16 +180,21 @@ def adapt() -> int:
 
 
 def machine_summary() -> str:
-    """``"<cores> cores, <CPU model>"``: what run records and benchmarks name the machine by."""
+    """``"<cores> cores, <CPU model> (family F model M)"``: what run records and benchmarks name the machine by.
+
+    The family and model numbers tell CPU generations apart where the model name does not (a
+    VM's "AMD EPYC" is a Zen 3 at family 25 and a Zen 5 at family 26, about 1.8x apart here).
+    """
     import platform
 
     cpu = platform.processor() or platform.machine()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        names = [
-            ln.split(":", 1)[1].strip()
-            for ln in cpuinfo.read_text().splitlines()
-            if ln.startswith("model name")
-        ]
-        cpu = names[0] if names else cpu
+    if CPUINFO.is_file():
+        fields: dict[str, str] = {}
+        for ln in CPUINFO.read_text().splitlines():
+            key, sep, value = ln.partition(":")
+            if sep and key.strip() not in fields:  # the first CPU's entry
+                fields[key.strip()] = value.strip()
+        cpu = fields.get("model name", cpu)
+        if "cpu family" in fields and "model" in fields:
+            cpu += f" (family {fields['cpu family']} model {fields['model']})"
     return f"{os.cpu_count()} cores, {cpu}"
