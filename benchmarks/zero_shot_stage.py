@@ -14,6 +14,7 @@ pool they started on.
         --iterations 60 --bodies 16 --rl-pool-size 16
     python benchmarks/zero_shot_stage.py --root runs/zss/standard --body-policy shared
     python benchmarks/zero_shot_stage.py --root runs/zse/standard --estimator-tracking-share 0
+    python benchmarks/zero_shot_stage.py --root runs/zsc/standard --bodies 16 --condition every
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from compass.config import ConfigError
 from compass.jobs import Workers, resolve
+from compass.models.config import CONDITIONS
 from compass.pipeline.zero_shot import run_zero_shot
 from compass.presets import PRESETS, get_preset
 from compass.threads import available_cpus
@@ -56,6 +58,11 @@ def main() -> None:
         type=float,
         help="ZeroShotCfg.estimator.tracking_share: the body estimator's share of tracking drives",
     )
+    parser.add_argument(
+        "--condition",
+        choices=list(CONDITIONS),
+        help="DistillCfg.condition: where the embedding enters the generalists (first layer or every layer)",
+    )
     parser.add_argument("--workers", type=int, default=available_cpus())
     args = parser.parse_args()
     if not (args.root / "il").is_dir():
@@ -78,7 +85,8 @@ def main() -> None:
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     rl = base.rl if args.rl_pool_size is None else replace(base.rl, pool_size=args.rl_pool_size)
-    cfg = replace(base, zero_shot=True, rl=rl, zero_shot_cfg=zs)
+    distill = base.distill if args.condition is None else replace(base.distill, condition=args.condition)
+    cfg = replace(base, zero_shot=True, rl=rl, zero_shot_cfg=zs, distill=distill)
     try:
         run_zero_shot(cfg, args.root, resolve(Workers(args.workers)))
     except ConfigError as e:  # e.g. a root run with another body policy: one line, no traceback

@@ -8,8 +8,14 @@ import pytest
 import torch
 import yaml
 
-from compass.models.config import ONEHOT_DIM, PHYSICAL_DIM
-from compass.models.generalist import gaussian_kl, nearest_trained, onehot_embedding, physical_embedding
+from compass.models.config import ONEHOT_DIM, PHYSICAL_DIM, GeneralistCfg
+from compass.models.generalist import (
+    Generalist,
+    gaussian_kl,
+    nearest_trained,
+    onehot_embedding,
+    physical_embedding,
+)
 from compass.sim.bodies import FEATURE_HI, FEATURE_LO
 from compass.sim.embodiments import get_embodiment
 
@@ -50,3 +56,21 @@ def test_physical_embedding_of_a_yaml_robot(tmp_path):
     assert one.shape == (ONEHOT_DIM,) and one.tolist()[:2] == [0.0, 1.0]
     with pytest.raises(ValueError, match="not trained on"):
         onehot_embedding("digit", ["carter", "h1"])
+
+
+def test_an_every_layer_generalist_gives_e_to_each_layer():
+    torch.manual_seed(0)
+    first = Generalist(GeneralistCfg(input_dim=10, hidden=(8, 6)))
+    every = Generalist(GeneralistCfg(input_dim=10, hidden=(8, 6), condition="every"))
+    linears = [m for m in every.mlp if isinstance(m, torch.nn.Linear)]
+    assert [m.in_features for m in linears] == [10 + PHYSICAL_DIM, 8 + PHYSICAL_DIM, 6 + PHYSICAL_DIM]
+    assert [m.in_features for m in first.mlp if isinstance(m, torch.nn.Linear)] == [10 + PHYSICAL_DIM, 8, 6]
+    p_hat, e = torch.randn(4, 10), torch.rand(PHYSICAL_DIM)
+    for lin in linears[:-1]:  # only the output layer left: it alone must still see e
+        torch.nn.init.zeros_(lin.weight)
+        torch.nn.init.zeros_(lin.bias)
+    mean, std = every(p_hat, e)
+    assert mean.shape == std.shape == (4, 3)
+    assert not torch.allclose(mean, every(p_hat, torch.zeros(PHYSICAL_DIM))[0])
+    with pytest.raises(ValueError, match="condition"):
+        GeneralistCfg(input_dim=10, condition="film")

@@ -53,15 +53,17 @@ def test_a_distilled_generalist_runs_on_a_robot_it_was_not_trained_on(
     )
 
 
-def test_distillation_fits_the_specialist_actions(tiny_specialist_data, tmp_path):
+@pytest.mark.parametrize("condition", ["input", "every"])
+def test_distillation_fits_the_specialist_actions(condition, tiny_specialist_data, tmp_path):
     arrays, _ = load_specialist_data(tiny_specialist_data / "h1.h5")
     out = train_distill(
         tiny_specialist_data,
         tmp_path / "gen_fit",
-        DistillCfg(steps=300, batch_size=64, lr=3e-3),
+        DistillCfg(steps=300, batch_size=64, lr=3e-3, condition=condition),
         show_progress=False,
     )
     g = load_generalist(out)
+    assert g.cfg.condition == condition == g.model.cfg.condition  # the spec keeps where e enters
     p_hat = torch.from_numpy(arrays["p_hat"])
     with torch.no_grad():
         mean, _ = g.model(p_hat, physical_embedding(get_embodiment("h1")))

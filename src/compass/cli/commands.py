@@ -334,6 +334,7 @@ def cmd_distill(args: argparse.Namespace) -> int:
         exclude=args.exclude,
         embedding_noise=args.embedding_noise,
         seed=args.seed,
+        condition=args.condition,
     )
     run = train_distill(args.data, args.out, cfg)
     print(f"trained generalist in {run}")

@@ -15,6 +15,7 @@ from typing import NoReturn
 from compass import __version__, threads
 from compass.cli import commands as handlers
 from compass.files import VIDEO_SUFFIXES
+from compass.models.config import CONDITIONS
 from compass.presets import DEFAULT_PRESET, PRESETS
 from compass.sim.bodies import KINDS
 from compass.sim.scenes import EVAL_FAMILIES
@@ -414,6 +415,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     dis.add_argument(
         "--seed", type=_count(0), default=0, help="seed of the batches, noise and initial weights"
+    )
+    dis.add_argument(
+        "--condition",
+        choices=CONDITIONS,
+        default="input",
+        help="where e enters the network: beside p_hat at the first layer (input, the paper's) or at every layer",
     )
     dis.set_defaults(handler=handlers.cmd_distill)
 

@@ -45,6 +45,10 @@ class WorldModelCfg:
         return self.deter_dim + self.stoch_dim
 
 
+CONDITIONS = ("input", "every")
+"""Where a generalist's embedding enters its network (``GeneralistCfg.condition``)."""
+
+
 @dataclass(frozen=True)
 class GeneralistCfg:
     """Generalist network sizes."""
@@ -55,6 +59,13 @@ class GeneralistCfg:
     init_std: float = 0.1
     trained: int = 0
     """How many robots it is trained on (sizes the one-hot embedding)."""
+    condition: str = "input"
+    """Where e enters: ``input`` (beside p_hat, the first layer only, as the paper) or
+    ``every`` (beside each hidden layer's input and the output layer's too)."""
+
+    def __post_init__(self) -> None:
+        if self.condition not in CONDITIONS:
+            raise ValueError(f"condition must be one of {', '.join(CONDITIONS)}, got '{self.condition}'")
 
     @property
     def embedding_dim(self) -> int:

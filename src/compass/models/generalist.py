@@ -48,24 +48,47 @@ def nearest_trained(emb: Embodiment, trained: Sequence[str]) -> str:
 
 
 class Generalist(nn.Module):
-    """MLP on [p_hat, e] -> command mean (3,), plus a global std (3,)."""
+    """MLP on [p_hat, e] -> command mean (3,), plus a global std (3,).
+
+    ``cfg.condition == "every"``: e is concatenated to every layer's input, not the first only,
+    so no layer can lose it (``mlp`` then holds the linear layers alone).
+    """
 
     def __init__(self, cfg: GeneralistCfg):
         super().__init__()
         self.cfg = cfg
-        layers: list[nn.Module] = []
-        d = cfg.input_dim + cfg.embedding_dim
-        for h in cfg.hidden:
-            layers += [nn.Linear(d, h), nn.ReLU()]
-            d = h
-        layers.append(nn.Linear(d, 3))
-        self.mlp = nn.Sequential(*layers)
+        e = cfg.embedding_dim
+        d = cfg.input_dim
+        self.mlp: nn.Sequential | nn.ModuleList
+        if cfg.condition == "input":
+            layers: list[nn.Module] = []
+            d += e
+            for h in cfg.hidden:
+                layers += [nn.Linear(d, h), nn.ReLU()]
+                d = h
+            layers.append(nn.Linear(d, 3))
+            self.mlp = nn.Sequential(*layers)
+        else:
+            linears = []
+            for h in cfg.hidden:
+                linears.append(nn.Linear(d + e, h))
+                d = h
+            linears.append(nn.Linear(d + e, 3))
+            self.mlp = nn.ModuleList(linears)
         self.log_std = nn.Parameter(torch.full((3,), math.log(cfg.init_std)))
 
     def forward(self, p_hat: torch.Tensor, embedding: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean (B, 3) and std (B, 3)."""
         e = embedding.expand(p_hat.shape[0], -1) if embedding.ndim == 1 else embedding
-        mean = self.mlp(torch.cat([p_hat, e], -1))
+        if isinstance(self.mlp, nn.Sequential):
+            mean = self.mlp(torch.cat([p_hat, e], -1))
+        else:
+            x = p_hat
+            for i, linear in enumerate(self.mlp):
+                x = linear(torch.cat([x, e], -1))
+                if i < len(self.mlp) - 1:
+                    x = torch.relu(x)
+            mean = x
         return mean, self.log_std.exp().expand_as(mean)
 
 

@@ -186,6 +186,8 @@ class GeneralistSpec:
     hidden: tuple[int, ...]
     input_dim: int
     """Size of p_hat, its input beside the embedding."""
+    condition: str = "input"
+    """Where e enters the network (``GeneralistCfg.condition``; runs before it: ``input``)."""
 
 
 @dataclass
@@ -223,6 +225,7 @@ def _generalist(ckpt: Path, meta: dict[str, Any]) -> LoadedGeneralist:
             embedding=spec.embedding,
             hidden=spec.hidden,
             trained=len(trained),
+            condition=spec.condition,
         )
     )
     load_checkpoint(ckpt, model)

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
-from compass.models.config import WorldModelCfg
+from compass.models.config import CONDITIONS, WorldModelCfg
 from compass.sim.simcfg import MAP_ROUTES, SHARED_EMBODIMENT, CameraCfg, RouteKind, SimCfg, body_split_error
 
 
@@ -194,10 +194,15 @@ class DistillCfg:
     """Std of Gaussian noise added to each physical-embedding feature (normalised [0, 1] units)
     of every training row, so the generalist varies smoothly with e between the bodies it saw;
     0: none (the one-hot embedding takes none)."""
+    condition: str = "input"
+    """Where e enters the generalist (``compass.models.config.GeneralistCfg.condition``):
+    ``input``, the first layer (the paper), or ``every`` layer."""
 
     def __post_init__(self) -> None:
         if self.embedding not in ("physical", "onehot"):
             raise ValueError(f"embedding must be 'physical' or 'onehot', got '{self.embedding}'")
+        if self.condition not in CONDITIONS:
+            raise ValueError(f"condition must be one of {', '.join(CONDITIONS)}, got '{self.condition}'")
         if not self.embedding_noise >= 0.0:
             raise ValueError(f"embedding_noise must be >= 0, got {self.embedding_noise}")
         if self.embedding_noise > 0.0 and self.embedding != "physical":

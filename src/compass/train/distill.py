@@ -111,7 +111,11 @@ def train_distill(
         raise ConfigError(f"{where}: no rows left after the '{cfg.data}' filter")
     model = Generalist(
         GeneralistCfg(
-            input_dim=p_hat.shape[1], embedding=cfg.embedding, hidden=cfg.hidden, trained=len(trained)
+            input_dim=p_hat.shape[1],
+            embedding=cfg.embedding,
+            hidden=cfg.hidden,
+            trained=len(trained),
+            condition=cfg.condition,
         )
     )
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
@@ -141,7 +145,7 @@ def train_distill(
         bar.set_postfix(loss=f"{float(loss.detach()):.4f}", refresh=False)
     meta = {
         "kind": "generalist",
-        "spec": to_dict(GeneralistSpec(cfg.embedding, tuple(cfg.hidden), int(p_hat.shape[1]))),
+        "spec": to_dict(GeneralistSpec(cfg.embedding, tuple(cfg.hidden), int(p_hat.shape[1]), cfg.condition)),
         "config": to_dict(cfg),
         "trained": trained,
         "input_dim": int(p_hat.shape[1]),
