@@ -20,7 +20,7 @@ office tasks' failure in one place; ``compass.sim.scenes.families.detour``).
 Carter in the ``bend`` scene, a small world model). The reduced form the test suite runs:
 
     python benchmarks/learner_check.py --tiny-base runs/small0 --out runs/small0/rl --iterations 30 \
-        --trials 32 --no-follower --threads 1 [--tiny-base-seed 1]
+        --trials 32 --no-follower --threads 1 --h1-circle [--tiny-base-seed 1]
 
 ``--num-envs 32`` gives the half batch the test first ran at; ``--set`` changes the residual's
 PPO (``--set steps_per_env=64``, ``--set schedule=fixed``).
@@ -33,6 +33,7 @@ import json
 import time
 from collections import Counter
 from dataclasses import replace
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -89,6 +90,21 @@ def train_small_base(out: Path, episodes: int, il_steps: int, seed: int = 0) -> 
         record_demos(record, demos)
     il = ILCfg(model=SMALL_MODEL, steps=il_steps, eval_every=il_steps, checkpoint_every=il_steps, seed=seed)
     return train_il(demos, out / "il", il, show_progress=False)
+
+
+def circle_h1(folder: Path) -> Path:
+    """H1's YAML with the circle footprint (r 0.30) the reduced test was measured on (``--h1-circle``).
+
+    H1 now has a box footprint; the YAML is written into ``folder``.
+    On the box (0.22 x 0.57 m) the same seed gave base 34.4 % SR / 43.8 % collisions and, after
+    30 iterations, 59.4 / 40.6 %: SR up, collisions not (docs/experiments.md).
+    """
+    shipped = resources.files("compass.sim").joinpath("robots", "h1.yaml").read_text()
+    body = [line for line in shipped.splitlines() if not line.startswith(("name:", "footprint:"))]
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "h1_circle.yaml"
+    path.write_text("\n".join(["name: h1_circle", "footprint: {shape: circle, radius: 0.30}", *body]) + "\n")
+    return path
 
 
 def ppo_cfg(
@@ -199,6 +215,11 @@ def main() -> None:
     parser.add_argument("--no-follower", action="store_true", help="skip the follower's evaluation")
     parser.add_argument("--embodiment", default="h1")
     parser.add_argument(
+        "--h1-circle",
+        action="store_true",
+        help="drive H1 with the circle footprint (r 0.30) the reduced test uses (overrides --embodiment)",
+    )
+    parser.add_argument(
         "--scene",
         choices=tuple(SCENES),
         default=SCENE,
@@ -228,6 +249,8 @@ def main() -> None:
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     threads.configure(args.threads)
+    if args.h1_circle:
+        args.embodiment = str(circle_h1(Path(args.out).parent / "robots"))
     base: str | Path = args.base
     if args.tiny_base:
         base = train_small_base(

@@ -9,6 +9,9 @@ come from the same evaluation seed, envs and trial counts.
 
     python benchmarks/paired_sr.py runs/r64/standard/results/specialist_h1.csv \
         runs/exp/eval_h1_pool64_t1.csv
+
+More CSVs, as A1 B1 A2 B2 ..., pool the pairs' trials into one difference (one comparison
+made on several robots or seeds; pairs that share tasks count as independent in its SE).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import argparse
 import json
 from pathlib import Path
 
-from compass.eval.benchmark import MAP_ROUTE_SPLITS, paired_difference
+from compass.eval.benchmark import MAP_ROUTE_SPLITS, pooled_difference
 from compass.eval.config import EvalCfg
 
 
@@ -25,8 +28,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("a", type=Path)
-    parser.add_argument("b", type=Path)
+    parser.add_argument("csvs", type=Path, nargs="+", metavar="A B", help="per-trial CSVs: A B [A2 B2 ...]")
     parser.add_argument("--scenes", default=",".join(EvalCfg().scenes))
     parser.add_argument(
         "--map-route",
@@ -35,11 +37,14 @@ def main() -> None:
         help="only the tasks whose building's-map route the world leaves clear, or blocks",
     )
     args = parser.parse_args()
-    for p in (args.a, args.b):
+    if len(args.csvs) % 2:
+        parser.error(f"give the CSVs in pairs (A B [A2 B2 ...]), got {len(args.csvs)}")
+    for p in args.csvs:
         if not p.is_file():
             parser.error(f"{p}: no such per-trial CSV")
+    pairs = list(zip(args.csvs[::2], args.csvs[1::2], strict=True))
     try:
-        pd = paired_difference(args.a, args.b, args.scenes.split(","), args.map_route)
+        pd = pooled_difference(pairs, args.scenes.split(","), args.map_route)
     except ValueError as err:
         parser.error(str(err))
     if pd is None:

@@ -32,7 +32,7 @@ if _XDIST_WORKERS > 1:  # ``make test`` runs ``pytest -n 2``: each worker sizes 
     os.environ.setdefault(threads.ENV_VAR, str(max(1, threads.available_cpus() // _XDIST_WORKERS)))
 # PyTorch's and numba's pools together (one thread, or the worker's share): numba resets the
 # OpenMP pool PyTorch shares to its own count at each camera frame (compass.threads)
-threads.configure(int(os.environ.get(threads.ENV_VAR, "").strip() or 1))
+threads.configure(None if os.environ.get(threads.ENV_VAR, "").strip() else 1)
 
 TINY = WorldModelCfg(
     image_height=32,

@@ -152,7 +152,7 @@ def test_the_ablation_table_reads_each_variants_file_and_dashes_a_missing_one(re
 def test_paired_differences_pair_trials_by_scene_and_number(tmp_path):
     import csv
 
-    from compass.eval.benchmark import paired_difference
+    from compass.eval.benchmark import paired_difference, pooled_difference
 
     def trials(path, outcomes):
         with path.open("w", newline="") as f:
@@ -171,6 +171,17 @@ def test_paired_differences_pair_trials_by_scene_and_number(tmp_path):
     assert pd is not None and pd.trials == 4 and pd.changed == 2
     assert pd.diff == pytest.approx(0.5) and pd.se == pytest.approx((1 / 3) ** 0.5 / 2)
     assert paired_difference(tmp_path / "a.csv", tmp_path / "b.csv", ["combined"]) is None
+    trials(tmp_path / "c.csv", [False, False, False, False])  # a second pair, pooled with the first
+    cell(tmp_path / "c.json", task_draw="per-env-streams")
+    pooled = pooled_difference(
+        [(tmp_path / "a.csv", tmp_path / "b.csv"), (tmp_path / "a.csv", tmp_path / "c.csv")], ["office"]
+    )
+    assert (
+        pooled is not None
+        and pooled.trials == 8
+        and pooled.changed == 4
+        and pooled.diff == pytest.approx(0.0)
+    )
     cell(tmp_path / "b.json")  # older: its trial k is another task than a's
     assert paired_difference(tmp_path / "a.csv", tmp_path / "b.csv", ["office"]) is None
 

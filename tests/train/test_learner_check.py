@@ -22,22 +22,8 @@ learner_check = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(learner_check)
 
 
-def circle_h1(folder: Path) -> Path:
-    """H1 with the circle footprint (r 0.30) the test was measured on, not the box it now has.
-
-    On the box (0.22 x 0.57 m) the same seed gave base 34.4 % SR / 43.8 % collisions and, after
-    30 iterations, 59.4 / 40.6 %: SR up, collisions not (docs/experiments.md).
-    """
-    shipped = Path(__file__).resolve().parents[2] / "src" / "compass" / "sim" / "robots" / "h1.yaml"
-    lines = shipped.read_text().splitlines()
-    body = [line for line in lines if not line.startswith(("name:", "footprint:"))]
-    path = folder / "h1_circle.yaml"
-    path.write_text("\n".join(["name: h1_circle", "footprint: {shape: circle, radius: 0.30}", *body]) + "\n")
-    return path
-
-
 def test_residual_ppo_learns_the_bend_from_a_small_base(tmp_path):
-    robot = str(circle_h1(tmp_path))
+    robot = str(learner_check.circle_h1(tmp_path))  # the footprint the test was measured on
     with threads.fixed(1):  # the same small base alone, in the suite and beside any other file
         base = learner_check.train_small_base(tmp_path / "base", episodes=96, il_steps=1000)
         report = learner_check.run(base, robot, tmp_path / "rl", iterations=30, trials=32, follower=False)

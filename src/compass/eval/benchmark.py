@@ -434,26 +434,35 @@ def paired_difference(a: Path, b: Path, scenes: list[str], map_route: str | None
     when both cells drew their tasks the same way (``SceneResult.task_draw``, read from the
     result JSON beside each CSV): families where either does not are left out.
     """
-    if not (a.is_file() and b.is_file()):
+    return pooled_difference([(a, b)], scenes, map_route)
+
+
+def pooled_difference(
+    pairs: list[tuple[Path, Path]], scenes: list[str], map_route: str | None = None
+) -> PairedDiff | None:
+    """``paired_difference`` over several (A, B) pairs of cells at once, their paired trials pooled.
+
+    For one comparison made on several robots or seeds: the SE is that of the pooled per-trial
+    differences, so pairs that share tasks (seeds of one robot) count as independent.
+    """
+    oa_all: list[bool] = []
+    ob_all: list[bool] = []
+    for a, b in pairs:
+        if not (a.is_file() and b.is_file()):
+            return None
+        da, db = _task_draws(a), _task_draws(b)
+        common = [s for s in scenes if da.get(s) is not None and da.get(s) == db.get(s)]
+        oa, ob = trial_outcomes(a, set(common), map_route), trial_outcomes(b, set(common), map_route)
+        keys = sorted(set(oa) & set(ob))
+        oa_all += [oa[k] for k in keys]
+        ob_all += [ob[k] for k in keys]
+    if len(oa_all) < 2:
         return None
-    da, db = _task_draws(a), _task_draws(b)
-    scenes = [s for s in scenes if da.get(s) is not None and da.get(s) == db.get(s)]
-    oa, ob = trial_outcomes(a, set(scenes), map_route), trial_outcomes(b, set(scenes), map_route)
-    keys = sorted(set(oa) & set(ob))
-    if len(keys) < 2:
-        return None
-    d = [int(ob[k]) - int(oa[k]) for k in keys]
+    d = [int(vb) - int(va) for va, vb in zip(oa_all, ob_all, strict=True)]
     n = len(d)
     mean = sum(d) / n
     sd = math.sqrt(sum((v - mean) ** 2 for v in d) / (n - 1))
-    return PairedDiff(
-        n,
-        sum(oa[k] for k in keys) / n,
-        sum(ob[k] for k in keys) / n,
-        mean,
-        sd / math.sqrt(n),
-        sum(v != 0 for v in d),
-    )
+    return PairedDiff(n, sum(oa_all) / n, sum(ob_all) / n, mean, sd / math.sqrt(n), sum(v != 0 for v in d))
 
 
 PAIRS = (

@@ -49,6 +49,12 @@ CONDITIONS = ("input", "every")
 """Where a generalist's embedding enters its network (``GeneralistCfg.condition``)."""
 
 
+def check_condition(condition: str) -> None:
+    """Refuse a ``condition`` that is not one of ``CONDITIONS``, naming the field."""
+    if condition not in CONDITIONS:
+        raise ValueError(f"condition must be one of {', '.join(CONDITIONS)}, got '{condition}'")
+
+
 @dataclass(frozen=True)
 class GeneralistCfg:
     """Generalist network sizes."""
@@ -64,8 +70,7 @@ class GeneralistCfg:
     ``every`` (beside each hidden layer's input and the output layer's too)."""
 
     def __post_init__(self) -> None:
-        if self.condition not in CONDITIONS:
-            raise ValueError(f"condition must be one of {', '.join(CONDITIONS)}, got '{self.condition}'")
+        check_condition(self.condition)
 
     @property
     def embedding_dim(self) -> int:

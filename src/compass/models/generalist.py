@@ -83,12 +83,11 @@ class Generalist(nn.Module):
         if isinstance(self.mlp, nn.Sequential):
             mean = self.mlp(torch.cat([p_hat, e], -1))
         else:
+            *hidden, out = self.mlp
             x = p_hat
-            for i, linear in enumerate(self.mlp):
-                x = linear(torch.cat([x, e], -1))
-                if i < len(self.mlp) - 1:
-                    x = torch.relu(x)
-            mean = x
+            for linear in hidden:
+                x = torch.relu(linear(torch.cat([x, e], -1)))
+            mean = out(torch.cat([x, e], -1))
         return mean, self.log_std.exp().expand_as(mean)
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
-from compass.models.config import CONDITIONS, WorldModelCfg
+from compass.models.config import WorldModelCfg, check_condition
 from compass.sim.simcfg import MAP_ROUTES, SHARED_EMBODIMENT, CameraCfg, RouteKind, SimCfg, body_split_error
 
 
@@ -201,8 +201,7 @@ class DistillCfg:
     def __post_init__(self) -> None:
         if self.embedding not in ("physical", "onehot"):
             raise ValueError(f"embedding must be 'physical' or 'onehot', got '{self.embedding}'")
-        if self.condition not in CONDITIONS:
-            raise ValueError(f"condition must be one of {', '.join(CONDITIONS)}, got '{self.condition}'")
+        check_condition(self.condition)
         if not self.embedding_noise >= 0.0:
             raise ValueError(f"embedding_noise must be >= 0, got {self.embedding_noise}")
         if self.embedding_noise > 0.0 and self.embedding != "physical":
