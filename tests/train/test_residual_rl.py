@@ -23,6 +23,7 @@ from compass.presets import get_preset
 from compass.sim.bodies import sample_bodies, save_body
 from compass.sim.embodiments import get_embodiment
 from compass.sim.simcfg import SimCfg
+from compass.teacher.controller import RouteFollower
 from compass.train.config import ResidualPPOCfg
 from compass.train.residual_env import ResidualNavEnv
 from compass.train.residual_rl import build_models, make_ppo, train_residual
@@ -135,6 +136,79 @@ def test_a_scan_seeing_actor_starts_at_the_base_and_reads_the_costmap_scan(
         )
     with pytest.raises(ValueError, match="scan_actor needs route 'replanned'"):
         ResidualPPOCfg(scan_actor=True, route="planned")
+
+
+def test_a_follower_reading_actor_starts_at_the_base_and_reads_the_blind_followers_command(
+    tiny_base_run, open_scene, tmp_path
+):
+    """``follower_actor``: the actor's ``follower`` group is ``RouteFollower``'s command on the same
+    observation in units of the robot's limits, zero-weighted at first; the trained run loads and
+    evaluates with it, refuses a resume without it, and is neither exported nor recorded."""
+    cfg = ResidualPPOCfg(
+        num_envs=4, follower_actor=True, scene=open_scene, pool_size=1, steps_per_env=2, iterations=1
+    )
+    base = load_base_policy(tiny_base_run)
+    env = ResidualNavEnv(cfg.sim_cfg(TINY_CAMERA), base, follower=True)
+    actor, _ = build_models(env, base, cfg)
+    obs = env.get_observations()
+    assert actor.obs_groups == ["policy", "follower"]
+    lim = get_embodiment("h1").limits
+    command = RouteFollower(env.sim).act(env._obs)
+    assert command[:, 0].abs().max() > 0  # a real command to compare, not zeros
+    assert torch.allclose(obs["follower"] * torch.tensor([lim.vx_max, lim.vy_max, lim.wz_max]), command)
+    assert torch.equal(actor(obs), torch.zeros(4, 3))
+    out = train_residual(tiny_base_run, tmp_path / "rl", cfg, show_progress=False)
+    spec = load_specialist(out)
+    assert spec.cfg.follower and spec.actor.obs_dim == actor.obs_dim
+    run = {"camera": TINY_CAMERA, "pool_size": 1, "show_progress": False, "episode_length": 8}
+    result, _ = evaluate_scene(loaded_factory(load(out)), "h1", open_scene, 2, num_envs=2, **run)
+    assert result.trials == 2
+    with pytest.raises(ConfigError, match="follower"):
+        build_step(out, None)
+    with pytest.raises(ConfigError, match="follower"):
+        record_specialist(out, tmp_path / "d.h5", SpecialistRecordCfg(episodes=1, num_envs=1))
+    with pytest.raises(ConfigError, match="follower_actor"):  # resuming it without the input
+        train_residual(
+            tiny_base_run,
+            tmp_path / "rl",
+            dataclasses.replace(cfg, follower_actor=False),
+            show_progress=False,
+        )
+    with pytest.raises(ValueError, match="follower_actor"):
+        ResidualPPOCfg(follower_actor=True, bodies=("h1", "g1"))
+
+
+def test_a_residual_on_the_follower_starts_as_the_blind_follower(tiny_base_run, open_scene, tmp_path):
+    """``follower_base``: at initialisation the command sent is ``RouteFollower``'s exactly, in
+    training and in evaluation; a resume without it is refused and it is not exported."""
+    cfg = ResidualPPOCfg(
+        num_envs=4, follower_base=True, scene=open_scene, pool_size=1, steps_per_env=2, iterations=1
+    )
+    base = load_base_policy(tiny_base_run)
+    env = ResidualNavEnv(cfg.sim_cfg(TINY_CAMERA), base, follower_base=True)
+    actor, _ = build_models(env, base, cfg)
+    command = RouteFollower(env.sim).act(env._obs)
+    assert command[:, 0].abs().max() > 0 and not torch.allclose(command, env.base_action.new_zeros(4, 3))
+    assert torch.equal(env.composite_action(actor(env.get_observations())), command)
+    out = train_residual(
+        tiny_base_run, tmp_path / "rl", dataclasses.replace(cfg, learning_rate=0.0), show_progress=False
+    )
+    spec = load_specialist(out)
+    assert spec.cfg.follower_base
+    with torch.no_grad():
+        spec.actor.mlp[-1].weight.zero_()
+        spec.actor.mlp[-1].bias.zero_()
+    policy = SpecialistPolicy(spec, 4)
+    obs = env.sim.observe()
+    assert torch.allclose(policy.act(PolicyView(obs)), RouteFollower(env.sim).act(obs))
+    with pytest.raises(ConfigError, match="follower_base"):
+        train_residual(
+            tiny_base_run, tmp_path / "rl", dataclasses.replace(cfg, follower_base=False), show_progress=False
+        )
+    with pytest.raises(ConfigError, match="follower"):
+        build_step(out, None)
+    with pytest.raises(ValueError, match="follower_base needs residual"):
+        ResidualPPOCfg(follower_base=True, residual=False)
 
 
 def test_one_residual_policy_shared_by_several_bodies_reads_each_rows_embedding(

@@ -18,9 +18,9 @@ from tensordict import TensorDict
 from compass.models.body_estimator import BodyEstimator
 from compass.models.generalist import physical_embedding
 from compass.models.world_model import BaseNavigator, StepOutput, WorldState
-from compass.policies.compose import actor_input, compose, residual_input
+from compass.policies.compose import FOLLOWER_KEYS, actor_input, compose, follower_action, residual_input
 from compass.policies.loading import LoadedGeneralist, LoadedPolicy, Specialist, embedding_for, load
-from compass.sim.embodiments import Embodiment
+from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.sim.env import NavVecEnv
 from compass.sim.estimation import OnlineEstimate
 from compass.sim.simcfg import CameraCfg
@@ -111,6 +111,18 @@ class SpecialistPolicy:
         self.residual = specialist.cfg.residual
         self.depth_pool = specialist.cfg.depth_pool
         self.scan = specialist.cfg.scan
+        self.follower = (
+            (embodiment or get_embodiment(specialist.cfg.embodiment)).limits
+            if specialist.cfg.follower
+            else None
+        )
+        """With a follower-reading actor: the driven robot's limits (``follower_command``)."""
+        self.follower_base = (
+            (embodiment or get_embodiment(specialist.cfg.embodiment)).limits
+            if specialist.cfg.follower_base
+            else None
+        )
+        """With ``follower_base``: the driven robot's limits; the residual refines ``follower_action``."""
         self.sensors = specialist.cfg.sensors
         """Sensor keys beyond the camera image this policy reads (``compass.sim.env.SENSOR_KEYS``)."""
         self.sampled = sampled
@@ -130,9 +142,12 @@ class SpecialistPolicy:
     ) -> tuple[torch.Tensor, TensorDict]:
         """The command of the rows ``ids`` (a_base + a_res) and the actor's input (p_hat, depth scan)."""
         out = self.base.step(obs, ids)
-        rows = obs if ids is None else {key: obs[key][ids] for key in ("goal_heading", *self.sensors)}
-        td = actor_input(out.policy_state, rows, self.depth_pool, self.embedding, self.scan)
-        return compose(out.action, self.actor(td, stochastic_output=self.sampled), self.residual), td
+        route = self.follower is not None or self.follower_base is not None
+        keys = ("goal_heading", *self.sensors, *(FOLLOWER_KEYS if route else ()))
+        rows = obs if ids is None else {key: obs[key][ids] for key in keys}
+        td = actor_input(out.policy_state, rows, self.depth_pool, self.embedding, self.scan, self.follower)
+        base = out.action if self.follower_base is None else follower_action(rows, self.follower_base)
+        return compose(base, self.actor(td, stochastic_output=self.sampled), self.residual), td
 
     @torch.no_grad()
     def act(self, obs: Mapping[str, torch.Tensor], ids: torch.Tensor | None = None) -> torch.Tensor:

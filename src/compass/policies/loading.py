@@ -77,6 +77,10 @@ class SpecialistSpec:
     """Non-empty: one residual policy shared by these bodies (``ResidualPPOCfg.bodies``; then
     ``embodiment`` is ``shared``): its actor also reads the physical embedding of the robot it
     drives, so it runs on any robot, seen or not."""
+    follower: bool = False
+    """Its actor also sees the blind route follower's command (``ResidualPPOCfg.follower_actor``)."""
+    follower_base: bool = False
+    """Its residual refines the follower's command, not the base's (``ResidualPPOCfg.follower_base``)."""
 
     @property
     def shared(self) -> bool:
@@ -94,6 +98,8 @@ class SpecialistSpec:
         inputs = [
             *([f"the depth image (depth_actor_pool={self.depth_pool})"] if self.depth_pool > 0 else []),
             *(["the costmap scan (scan_actor)"] if self.scan else []),
+            *(["the route follower's command (follower_actor)"] if self.follower else []),
+            *(["the route follower's command as its base (follower_base)"] if self.follower_base else []),
         ]
         return " and ".join(inputs) or None
 
@@ -115,11 +121,13 @@ def residual_actor(
     depth_pool: int = 0,
     shared: bool = False,
     scan: bool = False,
+    follower: bool = False,
 ) -> ResidualActor:
     """A residual actor for ``base``, untrained.
 
     Its input: p_hat (policy_dim + 2), + the depth scan with ``depth_pool``, + the costmap
-    ``scan`` with ``scan``, + the physical embedding when ``shared`` by several bodies.
+    ``scan`` with ``scan``, + the follower's command with ``follower``, + the physical
+    embedding when ``shared`` by several bodies.
     """
     groups = {"policy": torch.zeros(1, base.cfg.policy_dim + 2)}
     if depth_pool > 0:
@@ -127,6 +135,8 @@ def residual_actor(
         groups["depth_scan"] = torch.zeros(1, size)
     if scan:
         groups["scan"] = torch.zeros(1, SCAN_BEAMS)
+    if follower:
+        groups["follower"] = torch.zeros(1, 3)
     if shared:
         groups["embedding"] = torch.zeros(1, PHYSICAL_DIM)
     obs = TensorDict(groups, batch_size=[1])
@@ -171,7 +181,12 @@ def _specialist(ckpt: Path, meta: dict[str, Any]) -> Specialist:
         )
     base = load_base_policy(meta["base"])
     actor = residual_actor(
-        base, spec.residual, depth_pool=spec.depth_pool, shared=spec.shared, scan=spec.scan
+        base,
+        spec.residual,
+        depth_pool=spec.depth_pool,
+        shared=spec.shared,
+        scan=spec.scan,
+        follower=spec.follower,
     )
     load_weights(ckpt, actor, prefix="actor.")
     return Specialist(base.eval(), actor.eval(), spec, from_dict(CameraCfg, meta["camera"]))

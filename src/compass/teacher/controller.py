@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from compass.sim.embodiments import VelocityLimits
 from compass.sim.env import NavVecEnv
 from compass.sim.locomotion import integrate_pose
 from compass.sim.occupancy import OccupancyMap, traversal_radius
@@ -255,28 +256,41 @@ class RouteFollower:
 
     def __init__(self, env: NavVecEnv, cfg: TeacherCfg | None = None):
         self.cfg = cfg or TeacherCfg()
-        lim = env.embodiment.limits
-        self.v_cap = min(self.cfg.max_speed, lim.vx_max)
-        self.w_cap = min(self.cfg.max_yaw_rate, lim.wz_max)
+        self.v_cap, self.w_cap = follower_caps(env.embodiment.limits, self.cfg)
 
     def reset(self, mask: torch.Tensor) -> None:
         """Nothing to forget: the route says it all."""
 
     def act(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """(N, 3) commands from the route segments (robot frame) and the measured speed."""
-        cfg = self.cfg
-        route, mask = obs["route"].numpy(), obs["route_mask"].numpy()
-        speed = obs["speed"][:, 0].numpy()
-        out = np.zeros((route.shape[0], 3), dtype=np.float32)
-        for i in range(route.shape[0]):
-            k = int(mask[i].sum())
-            if k == 0:
-                continue  # the route has ended
-            pts = np.concatenate([route[i, :1, :2], route[i, :k, 2:]]).astype(np.float64)
-            look = min(cfg.lookahead_min + cfg.lookahead_gain * abs(float(speed[i])), cfg.lookahead_max)
-            dense = resample(pts, 0.05, keep_end=True)
-            ahead = np.nonzero(np.linalg.norm(dense, axis=1) >= look)[0]
-            tx, ty = dense[ahead[0]] if ahead.size else dense[-1]
-            remaining = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-            out[i, 0], out[i, 2] = pursuit(cfg, float(tx), float(ty), remaining, self.v_cap, self.w_cap)
-        return torch.from_numpy(out)
+        return follow_route(obs, self.cfg, self.v_cap, self.w_cap)
+
+
+def follower_caps(limits: VelocityLimits, cfg: TeacherCfg) -> tuple[float, float]:
+    """The follower's speed and yaw-rate caps on a robot with these limits."""
+    return min(cfg.max_speed, limits.vx_max), min(cfg.max_yaw_rate, limits.wz_max)
+
+
+def follow_route(
+    obs: Mapping[str, torch.Tensor], cfg: TeacherCfg, v_cap: float, w_cap: float
+) -> torch.Tensor:
+    """(N, 3) regulated pure pursuit commands on ``route`` / ``route_mask`` at the measured ``speed``.
+
+    The blind follower's whole rule (``RouteFollower``), and the route-follower input of a
+    residual actor (``ResidualPPOCfg.follower_actor``).
+    """
+    route, mask = obs["route"].numpy(), obs["route_mask"].numpy()
+    speed = obs["speed"][:, 0].numpy()
+    out = np.zeros((route.shape[0], 3), dtype=np.float32)
+    for i in range(route.shape[0]):
+        k = int(mask[i].sum())
+        if k == 0:
+            continue  # the route has ended
+        pts = np.concatenate([route[i, :1, :2], route[i, :k, 2:]]).astype(np.float64)
+        look = min(cfg.lookahead_min + cfg.lookahead_gain * abs(float(speed[i])), cfg.lookahead_max)
+        dense = resample(pts, 0.05, keep_end=True)
+        ahead = np.nonzero(np.linalg.norm(dense, axis=1) >= look)[0]
+        tx, ty = dense[ahead[0]] if ahead.size else dense[-1]
+        remaining = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+        out[i, 0], out[i, 2] = pursuit(cfg, float(tx), float(ty), remaining, v_cap, w_cap)
+    return torch.from_numpy(out)

@@ -76,6 +76,16 @@ class ResidualPPOCfg:
     (``compass.sim.env.NavVecEnv.costmap_scan``): side awareness from the map the route is
     planned on. Needs the ``replanned`` route; such a specialist is neither recorded for
     distillation nor exported."""
+    follower_actor: bool = False
+    """The residual actor also sees the blind route follower's command on the same route
+    (``compass.policies.compose.follower_command``: regulated pure pursuit, in units of the
+    robot's limits), so it can lean on the route where the camera misleads it. Such a
+    specialist is neither recorded for distillation nor exported."""
+    follower_base: bool = False
+    """The residual refines the blind route follower's command instead of the base's (the
+    world model still gives p_hat): it starts where the follower is, so what PPO adds is what
+    the camera adds over the route. A diagnostic of whether the imitated base's behaviour caps
+    the specialist; such a specialist is neither recorded nor exported."""
     goal_distance: tuple[float, float] = (2.0, 5.0)
     """Start-to-goal distance range, metres (the evaluation task's 2-5 m)."""
     curriculum: bool = False
@@ -131,6 +141,12 @@ class ResidualPPOCfg:
                 raise ValueError(f"bodies: {why}")
             if self.depth_actor_pool:
                 raise ValueError("bodies: a policy shared by several bodies takes no depth_actor_pool")
+            if self.follower_actor or self.follower_base:
+                raise ValueError(
+                    "bodies: a policy shared by several bodies takes no follower_actor or follower_base"
+                )
+        if self.follower_base and not self.residual:
+            raise ValueError("follower_base needs residual=true (it is the base the residual refines)")
 
     @property
     def shared(self) -> bool:

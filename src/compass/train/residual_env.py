@@ -21,8 +21,8 @@ from tensordict import TensorDict
 
 from compass.models.generalist import physical_embedding
 from compass.models.world_model import BaseNavigator, WorldState
-from compass.policies.compose import actor_input, compose
-from compass.sim.embodiments import Embodiment
+from compass.policies.compose import actor_input, compose, follower_action
+from compass.sim.embodiments import Embodiment, get_embodiment
 from compass.sim.env import NavVecEnv
 from compass.sim.mix import BodyMix
 from compass.sim.simcfg import SimCfg
@@ -40,6 +40,8 @@ class ResidualNavEnv(VecEnv):
         depth_pool: int = 0,
         bodies: Sequence[Embodiment] = (),
         scan: bool = False,
+        follower: bool = False,
+        follower_base: bool = False,
     ):
         self.sim: NavVecEnv | BodyMix = BodyMix(cfg, bodies) if bodies else NavVecEnv(cfg)
         self.embedding: torch.Tensor | None = None
@@ -55,6 +57,11 @@ class ResidualNavEnv(VecEnv):
         """> 0: the actor's ``depth_scan`` group, the depth image min-pooled this much."""
         self.scan = scan
         """The actor's ``scan`` group: the costmap scan (``NavVecEnv.costmap_scan``)."""
+        limits = get_embodiment(cfg.embodiment).limits if follower or follower_base else None
+        self.follower = limits if follower else None
+        self.follower_base = limits if follower_base else None
+        """With ``follower_base``: the residual's base is the follower's command (``follower_action``)."""
+        """The actor's ``follower`` group: the blind follower's command, for a robot of these limits."""
         self.cfg = cfg
         self.num_envs = cfg.num_envs
         self.num_actions = 3
@@ -73,7 +80,9 @@ class ResidualNavEnv(VecEnv):
     def _advance_base(self, obs: dict[str, torch.Tensor]) -> None:
         out = self.base.step_obs(self.state, obs)
         self.state = out.state
-        self.base_action = out.action
+        self.base_action = (
+            out.action if self.follower_base is None else follower_action(obs, self.follower_base)
+        )
         self.policy_state = out.policy_state
         self._obs = obs
 
@@ -83,7 +92,9 @@ class ResidualNavEnv(VecEnv):
         ``policy`` = p_hat (N, P + 2), ``depth_scan`` for a depth-seeing actor, ``depth`` (the
         full image) for the depth critic, ``embedding`` (N, 16) with several bodies.
         """
-        groups = actor_input(self.policy_state, self._obs, self.depth_pool, self.embedding, self.scan)
+        groups = actor_input(
+            self.policy_state, self._obs, self.depth_pool, self.embedding, self.scan, self.follower
+        )
         if self.depth:
             groups["depth"] = self._obs["depth"]
         return groups

@@ -69,6 +69,7 @@ def build_models(
         depth_pool=cfg.depth_actor_pool,
         shared=cfg.shared,
         scan=cfg.scan_actor,
+        follower=cfg.follower_actor,
     )
     critic: nn.Module
     if cfg.depth_critic:
@@ -128,6 +129,8 @@ def run_spec(cfg: ResidualPPOCfg) -> SpecialistSpec:
         cfg.depth_actor_pool,
         cfg.scan_actor,
         tuple(str(b) for b in cfg.bodies),
+        cfg.follower_actor,
+        cfg.follower_base,
     )
 
 
@@ -149,6 +152,8 @@ def check_resumable(run_dir: str | Path, cfg: ResidualPPOCfg) -> None:
         ("residual or not", saved.residual, spec.residual),
         ("depth_actor_pool", saved.depth_pool, spec.depth_pool),
         ("scan_actor", saved.scan, spec.scan),
+        ("follower_actor", saved.follower, spec.follower),
+        ("follower_base", saved.follower_base, spec.follower_base),
         ("robots", _robots(saved), _robots(spec)),
     ):
         if a != b:
@@ -185,6 +190,8 @@ def train_residual(
         depth_pool=cfg.depth_actor_pool,
         bodies=[get_embodiment(b) for b in cfg.bodies],
         scan=cfg.scan_actor,
+        follower=cfg.follower_actor,
+        follower_base=cfg.follower_base,
     )
     if rank.main:
         out_dir.mkdir(parents=True, exist_ok=True)  # only once the base and the robot loaded
