@@ -111,17 +111,15 @@ class SpecialistPolicy:
         self.residual = specialist.cfg.residual
         self.depth_pool = specialist.cfg.depth_pool
         self.scan = specialist.cfg.scan
-        self.follower = (
-            (embodiment or get_embodiment(specialist.cfg.embodiment)).limits
-            if specialist.cfg.follower
+        spec = specialist.cfg
+        limits = (
+            (embodiment or get_embodiment(spec.embodiment)).limits
+            if spec.follower or spec.follower_base
             else None
         )
+        self.follower = limits if spec.follower else None
         """With a follower-reading actor: the driven robot's limits (``follower_command``)."""
-        self.follower_base = (
-            (embodiment or get_embodiment(specialist.cfg.embodiment)).limits
-            if specialist.cfg.follower_base
-            else None
-        )
+        self.follower_base = limits if spec.follower_base else None
         """With ``follower_base``: the driven robot's limits; the residual refines ``follower_action``."""
         self.sensors = specialist.cfg.sensors
         """Sensor keys beyond the camera image this policy reads (``compass.sim.env.SENSOR_KEYS``)."""

@@ -59,9 +59,9 @@ class ResidualNavEnv(VecEnv):
         """The actor's ``scan`` group: the costmap scan (``NavVecEnv.costmap_scan``)."""
         limits = get_embodiment(cfg.embodiment).limits if follower or follower_base else None
         self.follower = limits if follower else None
+        """The actor's ``follower`` group: the blind follower's command, for a robot of these limits."""
         self.follower_base = limits if follower_base else None
         """With ``follower_base``: the residual's base is the follower's command (``follower_action``)."""
-        """The actor's ``follower`` group: the blind follower's command, for a robot of these limits."""
         self.cfg = cfg
         self.num_envs = cfg.num_envs
         self.num_actions = 3
