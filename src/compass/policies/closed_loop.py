@@ -18,9 +18,9 @@ from tensordict import TensorDict
 from compass.models.body_estimator import BodyEstimator
 from compass.models.generalist import physical_embedding
 from compass.models.world_model import BaseNavigator, StepOutput, WorldState
-from compass.policies.compose import FOLLOWER_KEYS, actor_input, compose, follower_action, residual_input
+from compass.policies.compose import FOLLOWER_KEYS, FollowerUse, actor_input, compose, residual_input
 from compass.policies.loading import LoadedGeneralist, LoadedPolicy, Specialist, embedding_for, load
-from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.sim.embodiments import Embodiment
 from compass.sim.env import NavVecEnv
 from compass.sim.estimation import OnlineEstimate
 from compass.sim.simcfg import CameraCfg
@@ -112,15 +112,8 @@ class SpecialistPolicy:
         self.depth_pool = specialist.cfg.depth_pool
         self.scan = specialist.cfg.scan
         spec = specialist.cfg
-        limits = (
-            (embodiment or get_embodiment(spec.embodiment)).limits
-            if spec.follower or spec.follower_base
-            else None
-        )
-        self.follower = limits if spec.follower else None
-        """With a follower-reading actor: the driven robot's limits (``follower_command``)."""
-        self.follower_base = limits if spec.follower_base else None
-        """With ``follower_base``: the driven robot's limits; the residual refines ``follower_action``."""
+        self.follower = FollowerUse.of(embodiment or spec.embodiment, spec.follower, spec.follower_base)
+        """The blind follower's command as an actor input and/or the residual's base (None: neither)."""
         self.sensors = specialist.cfg.sensors
         """Sensor keys beyond the camera image this policy reads (``compass.sim.env.SENSOR_KEYS``)."""
         self.sampled = sampled
@@ -140,11 +133,12 @@ class SpecialistPolicy:
     ) -> tuple[torch.Tensor, TensorDict]:
         """The command of the rows ``ids`` (a_base + a_res) and the actor's input (p_hat, depth scan)."""
         out = self.base.step(obs, ids)
-        route = self.follower is not None or self.follower_base is not None
-        keys = ("goal_heading", *self.sensors, *(FOLLOWER_KEYS if route else ()))
+        keys = ("goal_heading", *self.sensors, *(FOLLOWER_KEYS if self.follower else ()))
         rows = obs if ids is None else {key: obs[key][ids] for key in keys}
-        td = actor_input(out.policy_state, rows, self.depth_pool, self.embedding, self.scan, self.follower)
-        base = out.action if self.follower_base is None else follower_action(rows, self.follower_base)
+        base, follower = (
+            (out.action, None) if self.follower is None else self.follower.apply(rows, out.action)
+        )
+        td = actor_input(out.policy_state, rows, self.depth_pool, self.embedding, self.scan, follower)
         return compose(base, self.actor(td, stochastic_output=self.sampled), self.residual), td
 
     @torch.no_grad()

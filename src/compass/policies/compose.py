@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict
 
 from compass.models.residual import depth_scan
-from compass.sim.embodiments import VelocityLimits
+from compass.sim.embodiments import Embodiment, VelocityLimits, get_embodiment
 from compass.teacher.controller import TeacherCfg, follow_route, follower_caps
 
 
@@ -23,7 +24,7 @@ def actor_input(
     depth_pool: int = 0,
     embedding: torch.Tensor | None = None,
     scan: bool = False,
-    follower: VelocityLimits | None = None,
+    follower: torch.Tensor | None = None,
 ) -> TensorDict:
     """The residual actor's observation groups (``obs`` rows match p_t's).
 
@@ -31,8 +32,8 @@ def actor_input(
     min-pooled ``depth_pool`` x, with ``scan`` ``scan`` = the costmap scan (metres per beam,
     ``compass.sim.env.NavVecEnv.costmap_scan``), and with an ``embedding`` ((E,) for every row, or (N, E))
     ``embedding``: the body's physical embedding, for a residual policy shared by several bodies.
-    With ``follower`` (the driven robot's limits) ``follower`` = the blind route follower's
-    command on the same route (``follower_command``).
+    ``follower`` (N, 3), the blind route follower's command in units of the robot's limits
+    (``FollowerUse.apply``), is the group of that name.
     """
     groups = {"policy": residual_input(policy_state, obs["goal_heading"])}
     if depth_pool > 0:
@@ -40,7 +41,7 @@ def actor_input(
     if scan:
         groups["scan"] = obs["scan"]
     if follower is not None:
-        groups["follower"] = follower_command(obs, follower)
+        groups["follower"] = follower
     if embedding is not None:
         groups["embedding"] = (
             embedding.expand(policy_state.shape[0], -1) if embedding.dim() == 1 else embedding
@@ -49,20 +50,38 @@ def actor_input(
 
 
 FOLLOWER_KEYS = ("route", "route_mask", "speed")
-"""The observations ``follower_command`` reads."""
+"""The observations the blind follower's command is computed from."""
 
 
-def follower_action(obs: Mapping[str, torch.Tensor], limits: VelocityLimits) -> torch.Tensor:
-    """(N, 3) the blind route follower's (vx, vy, wz) on ``obs``' route, m/s and rad/s."""
-    cfg = TeacherCfg()
-    return follow_route(obs, cfg, *follower_caps(limits, cfg))
+@dataclass(frozen=True)
+class FollowerUse:
+    """How a residual policy uses the blind route follower's command (``RouteFollower``'s rule).
 
+    As an actor input (``ResidualPPOCfg.follower_actor``), as its base (``follower_base``), or both.
+    """
 
-def follower_command(obs: Mapping[str, torch.Tensor], limits: VelocityLimits) -> torch.Tensor:
-    """(N, 3) ``follower_action`` in units of ``limits``: the follower-reading actor's input."""
-    return follower_action(obs, limits) / torch.tensor(
-        [limits.vx_max, max(limits.vy_max, 1e-3), limits.wz_max]
-    )
+    limits: VelocityLimits
+    """The driven robot's command limits: the follower's caps and the input's units."""
+    as_input: bool
+    as_base: bool
+
+    @classmethod
+    def of(cls, embodiment: Embodiment | str, as_input: bool, as_base: bool) -> FollowerUse | None:
+        """The use for a robot (an ``Embodiment`` or its name / YAML path); None when neither."""
+        if not (as_input or as_base):
+            return None
+        emb = embodiment if isinstance(embodiment, Embodiment) else get_embodiment(embodiment)
+        return cls(emb.limits, as_input, as_base)
+
+    def apply(
+        self, obs: Mapping[str, torch.Tensor], base_action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(the residual's base command, the actor's ``follower`` group or None), the pursuit run once."""
+        cfg = TeacherCfg()
+        action = follow_route(obs, cfg, *follower_caps(self.limits, cfg))
+        lim = self.limits
+        scale = torch.tensor([lim.vx_max, max(lim.vy_max, 1e-3), lim.wz_max])
+        return (action if self.as_base else base_action), (action / scale if self.as_input else None)
 
 
 def compose(base_action: torch.Tensor, residual_action: torch.Tensor, residual: bool = True) -> torch.Tensor:

@@ -78,7 +78,7 @@ class ResidualPPOCfg:
     distillation nor exported."""
     follower_actor: bool = False
     """The residual actor also sees the blind route follower's command on the same route
-    (``compass.policies.compose.follower_command``: regulated pure pursuit, in units of the
+    (``compass.policies.compose.FollowerUse``: regulated pure pursuit, in units of the
     robot's limits), so it can lean on the route where the camera misleads it. Such a
     specialist is neither recorded for distillation nor exported."""
     follower_base: bool = False

@@ -21,8 +21,8 @@ from tensordict import TensorDict
 
 from compass.models.generalist import physical_embedding
 from compass.models.world_model import BaseNavigator, WorldState
-from compass.policies.compose import actor_input, compose, follower_action
-from compass.sim.embodiments import Embodiment, get_embodiment
+from compass.policies.compose import FollowerUse, actor_input, compose
+from compass.sim.embodiments import Embodiment
 from compass.sim.env import NavVecEnv
 from compass.sim.mix import BodyMix
 from compass.sim.simcfg import SimCfg
@@ -57,11 +57,9 @@ class ResidualNavEnv(VecEnv):
         """> 0: the actor's ``depth_scan`` group, the depth image min-pooled this much."""
         self.scan = scan
         """The actor's ``scan`` group: the costmap scan (``NavVecEnv.costmap_scan``)."""
-        limits = get_embodiment(cfg.embodiment).limits if follower or follower_base else None
-        self.follower = limits if follower else None
-        """The actor's ``follower`` group: the blind follower's command, for a robot of these limits."""
-        self.follower_base = limits if follower_base else None
-        """With ``follower_base``: the residual's base is the follower's command (``follower_action``)."""
+        self.follower = FollowerUse.of(cfg.embodiment, follower, follower_base)
+        """The blind follower's command as the actor's ``follower`` group and/or the residual's base."""
+        self._follower_input: torch.Tensor | None = None
         self.cfg = cfg
         self.num_envs = cfg.num_envs
         self.num_actions = 3
@@ -80,9 +78,9 @@ class ResidualNavEnv(VecEnv):
     def _advance_base(self, obs: dict[str, torch.Tensor]) -> None:
         out = self.base.step_obs(self.state, obs)
         self.state = out.state
-        self.base_action = (
-            out.action if self.follower_base is None else follower_action(obs, self.follower_base)
-        )
+        self.base_action = out.action
+        if self.follower is not None:
+            self.base_action, self._follower_input = self.follower.apply(obs, out.action)
         self.policy_state = out.policy_state
         self._obs = obs
 
@@ -93,7 +91,7 @@ class ResidualNavEnv(VecEnv):
         full image) for the depth critic, ``embedding`` (N, 16) with several bodies.
         """
         groups = actor_input(
-            self.policy_state, self._obs, self.depth_pool, self.embedding, self.scan, self.follower
+            self.policy_state, self._obs, self.depth_pool, self.embedding, self.scan, self._follower_input
         )
         if self.depth:
             groups["depth"] = self._obs["depth"]
