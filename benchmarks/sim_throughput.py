@@ -8,6 +8,7 @@ each body gets num_envs / K envs and its own scene instances) instead of one rob
     python benchmarks/sim_throughput.py [--envs 1,8,64,256] [--seconds 3]
     python benchmarks/sim_throughput.py --envs 64 --bodies 16 --seconds 10
     python benchmarks/sim_throughput.py --envs 64 --seconds 10 --route planned   # the planner's cost: vs replanned
+    python benchmarks/sim_throughput.py --envs 1,64 --embodiment h1 --collision-check   # the check's cost
 """
 
 from __future__ import annotations
@@ -35,11 +36,13 @@ def measure(
     bodies: int = 0,
     route: str = "replanned",
     scan: bool = False,
+    collision_check: bool = False,
 ) -> dict:
     """Step ``num_envs`` envs with a forward-driving policy for about ``seconds`` (``bodies`` > 0: a mix).
 
     ``plan_fraction``: the share of the time spent sensing and planning routes (``route``);
-    ``scan_fraction``: the costmap scan's, with ``scan``.
+    ``scan_fraction``: the costmap scan's, with ``scan``; ``check_fraction``: the collision
+    check's, with ``collision_check``.
     """
     cfg = SimCfg(
         num_envs=num_envs,
@@ -49,6 +52,7 @@ def measure(
         camera=CameraCfg(height, width),
         route=route,  # type: ignore[arg-type]
         scan=scan,
+        collision_check=collision_check,
     )
     t_build = time.perf_counter()
     env = BodyMix(cfg, sample_bodies(bodies, seed=0)) if bodies else NavVecEnv(cfg)
@@ -60,7 +64,7 @@ def measure(
     for _ in range(5):  # warm up (numba compile, allocator)
         env.step(actions)
     for part in parts:
-        part.timing.update(ray_s=0.0, render_s=0.0, step_s=0.0, plan_s=0.0, scan_s=0.0)
+        part.timing.update(ray_s=0.0, render_s=0.0, step_s=0.0, plan_s=0.0, scan_s=0.0, check_s=0.0)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds or steps < 3:
         actions = torch.rand(num_envs, 3, generator=g) * torch.tensor([1.2, 0.2, 1.0]) - torch.tensor(
@@ -77,6 +81,7 @@ def measure(
         "render_fraction": round(sum(p.timing["render_s"] for p in parts) / elapsed, 3),
         "plan_fraction": round(sum(p.timing["plan_s"] for p in parts) / elapsed, 3),
         "scan_fraction": round(sum(p.timing["scan_s"] for p in parts) / elapsed, 4),
+        "check_fraction": round(sum(p.timing["check_s"] for p in parts) / elapsed, 4),
         "plan_ms_per_env_step": round(1000 * sum(p.timing["plan_s"] for p in parts) / (steps * num_envs), 3),
         "route": route,
         "build_s": round(build_s, 2),
@@ -105,6 +110,11 @@ def main() -> None:
         help="SimCfg.route (the planner's cost is plan_fraction)",
     )
     parser.add_argument("--scan", action="store_true", help="also observe the costmap scan (scan_fraction)")
+    parser.add_argument(
+        "--collision-check",
+        action="store_true",
+        help="check each command first (SimCfg.collision_check; check_fraction)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(os.cpu_count() or 1)
     for n in (int(x) for x in args.envs.split(",")):
@@ -120,6 +130,7 @@ def main() -> None:
                     args.bodies,
                     args.route,
                     args.scan,
+                    args.collision_check,
                 )
             ),
             flush=True,

@@ -146,7 +146,14 @@ PRESETS: dict[str, PipelineCfg] = {
         record=RecordCfg(episodes=24, num_envs=8, pool_size=2, shards=2),
         il=ILCfg(steps=40, batch_size=8, seq_len=4, eval_every=20, checkpoint_every=20),
         rl=ResidualPPOCfg(num_envs=8, pool_size=2, steps_per_env=16, iterations=3, checkpoint_every=1),
-        eval=EvalCfg(trials=4, num_envs=4, embodiments=("carter", "h1"), pool_size=2, episode_length=32),
+        eval=EvalCfg(
+            trials=4,
+            num_envs=4,
+            embodiments=("carter", "h1"),
+            pool_size=2,
+            episode_length=32,
+            collision_check=True,
+        ),
         rl_embodiments=("h1",),
         videos=(("generalist-physical", "h1"),),
         video_steps=12,
@@ -177,7 +184,17 @@ PRESETS: dict[str, PipelineCfg] = {
         # H1 +2.3 +- 2.4 and G1 +3.3 +- 2.5 points (paired, within noise; README, the late runs)
         record_specialists=SpecialistRecordCfg(episodes=256, num_envs=32, pool_size=16),
         distill=DistillCfg(steps=4000),
-        eval=EvalCfg(trials=128, num_envs=32, held_out_trials=64, straight_trials=32, reference_trials=64),
+        eval=EvalCfg(
+            trials=128,
+            num_envs=32,
+            held_out_trials=64,
+            straight_trials=32,
+            reference_trials=64,
+            collision_check=True,
+        ),
+        # the collision check on every row (Nav2's collision detection): the H1 specialist, not
+        # retrained, 81.6 -> 86.3 % mean SR, office 62.5 -> 76.6 %, office collisions 37 -> 9 %;
+        # specialists trained behind it did no better (docs/experiments.md)
         # each comparison route kind (planned, oracle, straight) at 32 trials a cell: the straight one
         # alone was 26.5 % of the evaluation's time at 64; the teacher and follower rows at 64
     ),
@@ -188,7 +205,7 @@ PRESETS: dict[str, PipelineCfg] = {
         rl=ResidualPPOCfg(num_envs=128, pool_size=32, steps_per_env=32, iterations=1000, checkpoint_every=25),
         record_specialists=SpecialistRecordCfg(episodes=1024, num_envs=64, pool_size=32),
         distill=DistillCfg(steps=20000),
-        eval=EvalCfg(trials=640, num_envs=64),
+        eval=EvalCfg(trials=640, num_envs=64, collision_check=True),
     ),
 }
 

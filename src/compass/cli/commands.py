@@ -363,6 +363,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         route=args.route or trained_route,
         map_mismatch=args.map_mismatch,
         camera=camera,  # the one its models were trained with
+        collision_check=args.collision_check == "on",
     )
     print(format_table(report))
     if kept is not None:

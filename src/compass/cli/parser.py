@@ -447,6 +447,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="share of movable objects the building's map misses, in [0, 1] (0: true map; default: per family)",
     )
     ev.add_argument(
+        "--collision-check",
+        choices=("on", "off"),
+        default="on",
+        help="drive the robot behind the simulator's collision check, as the benchmark's default task does "
+        "(Nav2's collision detection on what the route is planned on; default: on)",
+    )
+    ev.add_argument(
         "--estimator",
         default=None,
         help="a body estimator folder (`compass train estimator`): a physical-e generalist reads its "

@@ -103,6 +103,7 @@ def record_specialist(
             seed=cfg.seed + 1000 * writer.episodes,
             final_observation=False,
             route=spec.cfg.route,  # type: ignore[arg-type]
+            collision_check=spec.cfg.collision_check,
         )
         env = NavVecEnv(sim)
         policy = SpecialistPolicy(spec, env.num_envs, embodiment=env.embodiment)

@@ -190,7 +190,7 @@ def write_benchmark(
         json.dumps([*cells, *({**c, "task": k} for k, cs in others.items() for c in cs)], indent=1),
     )
     table = out_dir / "table.md"
-    text = f"## Default task: the route {_route_title(cells)} (SR %, WTT)\n\n"
+    text = f"## Default task: the route {_route_title(cells)}{_check_title(cells)} (SR %, WTT)\n\n"
     text += table_markdown(cells, scenes, embodiments) + "\n"
     text += _splits(cells, scenes, embodiments, ("map", "route"))
     text += _route_stats(cells, embodiments)
@@ -207,7 +207,7 @@ def write_benchmark(
     bar_plots(cells, scenes, embodiments, out_dir)
     for kind, comp in others.items():
         sscenes = straight_scenes or scenes
-        text += f"\n## {COMPARISONS[kind]} (SR %, WTT)\n\n"
+        text += f"\n## {COMPARISONS[kind]}{_check_title(comp)} (SR %, WTT)\n\n"
         text += table_markdown(comp, sscenes, embodiments) + "\n"
         text += _splits(
             comp, sscenes, embodiments, ("map", "route") if kind != "straight" else ("route", "map")
@@ -236,6 +236,14 @@ ROUTE_TITLES = {
     "straight": "the straight line to the goal (the paper's)",
 }
 """What each route kind (``SimCfg.route``) is, as reports name it."""
+
+
+def _check_title(cells: list[dict[str, Any]]) -> str:
+    """How the report names whether the cells drove behind the collision check (``SimCfg.collision_check``)."""
+    checked = {bool(c.get("collision_check", False)) for c in cells}
+    if checked == {True}:
+        return ", behind the collision check"
+    return ", some cells behind the collision check" if len(checked) > 1 else ""
 
 
 def _route_title(cells: list[dict[str, Any]]) -> str:

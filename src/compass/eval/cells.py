@@ -82,6 +82,7 @@ def evaluate_preset_scene(
         episode_length=cfg.episode_length,
         route=route,
         show_progress=show_progress,
+        collision_check=cfg.collision_check,
     )
 
 

@@ -32,6 +32,9 @@ class EvalCfg:
     route: str | None = None
     """The default task's route kind (``SimCfg.route``); None: each model's own (the one it
     was trained on, ``LoadedPolicy.route``; ``replanned`` for the teacher and follower)."""
+    collision_check: bool = False
+    """Every row driven behind the simulator's collision check (``SimCfg.collision_check``:
+    Nav2's collision detection on what the route is planned on); the presets' default task."""
     straight_trials: int | None = None
     """Trials per cell of each comparison task (``comparison_routes``) on ``scenes``
     (None: ``trials``; 0: skip them)."""

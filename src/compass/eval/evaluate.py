@@ -103,6 +103,10 @@ class SceneResult:
     """SR on the trials whose map route runs into an unmapped obstacle."""
     route: str = "planned"
     """The route the policy saw (``SimCfg.route``)."""
+    collision_check: bool = False
+    """Whether the robot was driven behind the simulator's collision check (``SimCfg.collision_check``)."""
+    checks_replaced: float | None = None
+    """With the collision check: mean commands per trial that it replaced."""
     replans: float | None = None
     """With the replanned route: mean replans per trial (plans after the first)."""
     route_flips: float | None = None
@@ -138,6 +142,7 @@ def evaluate_scene(
     route: str = "replanned",
     map_mismatch: float | None = None,
     goal_distance: tuple[float, float] | None = None,
+    collision_check: bool = False,
 ) -> tuple[SceneResult, list[dict[str, Any]]]:
     """Run ``trials`` episodes on a batch of ``num_envs`` envs.
 
@@ -154,6 +159,8 @@ def evaluate_scene(
     the paper's ``straight`` line) and ``map_mismatch`` the share of movable objects that map
     misses (None: the family's default). ``goal_distance`` overrides the simulator's range of
     start-goal distances, m (a small scene whose every task must take one turn).
+    ``collision_check``: the robot is driven behind the simulator's collision check
+    (``SimCfg.collision_check``).
     """
     n = min(num_envs, trials)
     cfg = SimCfg(
@@ -166,6 +173,7 @@ def evaluate_scene(
         final_observation=False,
         route=route,  # type: ignore[arg-type]
         map_mismatch=map_mismatch,
+        collision_check=collision_check,
     )
     if episode_length is not None:
         cfg = replace(cfg, episode_length=episode_length)
@@ -219,6 +227,7 @@ def evaluate_scene(
                         "map_blocked": bool(ep["map_blocked"][j]),
                         "replans": int(ep["replans"][j]) if "replans" in ep else None,
                         "route_flips": int(ep["route_flips"][j]) if "route_flips" in ep else None,
+                        "checks_replaced": int(ep["checks_replaced"][j]) if "checks_replaced" in ep else None,
                         **probe.cause(i, info, j),
                     }
                 )
@@ -249,6 +258,8 @@ def evaluate_scene(
         timeout_rate=sum(r["timeout"] for r in records) / k,
         **_route_split(records),
         route=route,
+        collision_check=collision_check,
+        checks_replaced=_mean([r["checks_replaced"] for r in records]) if collision_check else None,
         replans=_mean([r["replans"] for r in records]),
         route_flips=_mean([r["route_flips"] for r in records]),
         causes=cause_shares(records),

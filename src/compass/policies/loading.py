@@ -81,6 +81,9 @@ class SpecialistSpec:
     """Its actor also sees the blind route follower's command (``ResidualPPOCfg.follower_actor``)."""
     follower_base: bool = False
     """Its residual refines the follower's command, not the base's (``ResidualPPOCfg.follower_base``)."""
+    collision_check: bool = False
+    """It was trained behind the simulator's collision check (``ResidualPPOCfg.collision_check``;
+    folders written before it was recorded: False)."""
 
     @property
     def shared(self) -> bool:

@@ -55,6 +55,7 @@ from compass.sim.raycast import RayEngine, World, make_ray_engine
 from compass.sim.replanner import ReplanCfg, ReplanningPlanner, Sensing
 from compass.sim.rewards import REWARD_TERMS, StepState
 from compass.sim.route import passed_end, straight_route
+from compass.sim.safety import check_commands
 from compass.sim.simcfg import MAP_ROUTES, SimCfg
 from compass.sim.tasks import draw_task
 
@@ -96,6 +97,8 @@ class NavVecEnv:
         self.step_count = torch.zeros(n, dtype=torch.long)
         self.distance = torch.zeros(n)
         self.episode_return = torch.zeros(n)
+        self.checks_replaced = torch.zeros(n, dtype=torch.long)
+        """With ``SimCfg.collision_check``: steps of each episode whose command the check replaced."""
         self.term_sums = {k: torch.zeros(n) for k in cfg.reward_weights}
         self.parked = torch.zeros(n, dtype=torch.bool)
         """Frozen envs (see ``park``); ``reset`` releases them."""
@@ -118,7 +121,14 @@ class NavVecEnv:
         """Fresh episodes whose first route is planned (when the task was drawn or first observed)."""
         if cfg.route in ("planned", "oracle"):
             self.planner = RoutePlanner(n, traversal_radius(self.embodiment))
-        self.timing = {"ray_s": 0.0, "step_s": 0.0, "render_s": 0.0, "plan_s": 0.0, "scan_s": 0.0}
+        self.timing = {
+            "ray_s": 0.0,
+            "step_s": 0.0,
+            "render_s": 0.0,
+            "plan_s": 0.0,
+            "scan_s": 0.0,
+            "check_s": 0.0,
+        }
         self._cam_rays = cfg.camera.camera_rays()
         self.engine: RayEngine | None = None
         self._last_depth: torch.Tensor | None = None
@@ -143,6 +153,12 @@ class NavVecEnv:
         if self.cfg.route not in MAP_ROUTES:  # the stale-map route, only to flag map-blocked tasks
             self._map_probe = RoutePlanner(self.num_envs, traversal_radius(self.embodiment))
             self._map_probe.set_maps([inst.map for inst in self.instances])
+        self._map_grids: torch.Tensor | None = None
+        if self.cfg.collision_check and self.cfg.route in ("planned", "straight"):
+            self._map_grids = torch.ones_like(self.pool.occupied)
+            for k, inst in enumerate(self.instances):
+                h, w = inst.map.shape
+                self._map_grids[k, :h, :w] = torch.from_numpy(inst.map.occupied)
         if self.cfg.route == "replanned":
             self.planner = self.make_replanner()
             self.planner.set_maps(
@@ -211,6 +227,7 @@ class NavVecEnv:
         self.loco.reset(env_ids)
         self.prev_action[env_ids] = 0.0
         self.step_count[env_ids] = 0
+        self.checks_replaced[env_ids] = 0
         self.episode_return[env_ids] = 0.0
         for v in self.term_sums.values():
             v[env_ids] = 0.0
@@ -278,14 +295,49 @@ class NavVecEnv:
         return int(h), int(w)
 
     def collides(
-        self, pose: torch.Tensor, instance: torch.Tensor, grids: torch.Tensor | None = None
+        self,
+        pose: torch.Tensor,
+        instance: torch.Tensor,
+        grids: torch.Tensor | None = None,
+        grid_rows: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(N,) whether footprints at ``pose`` (N, 3) overlap obstacles of their instance.
 
         ``grids`` (N, H, W) checks against one occupancy grid per row instead of the true
-        world (e.g. a teacher's believed map), in the frame of each row's instance.
+        world (e.g. a teacher's believed map), in the frame of each row's instance; with
+        ``grid_rows`` (N,), row i checks against ``grids[grid_rows[i]]``.
         """
-        return self.pool.collides(pose, instance, grids)
+        return self.pool.collides(pose, instance, grids, grid_rows)
+
+    def check_commands(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``SimCfg.collision_check``: (commands, replaced) after the check.
+
+        It checks on what the route is planned on: the replanning route's costmap, the true
+        map for ``oracle``, and the building's map for the routes that sense nothing. A
+        rollout collides where its footprint covers more occupied cells than it does now, so
+        a robot whose footprint already touches a marked cell (a depth hit rounded to the
+        grid) may still move off it.
+        """
+        instance = self.instance
+        grids: torch.Tensor | None = None
+        by_row = True
+        if isinstance(self.planner, ReplanningPlanner):
+            grids = self.planner.costmap.grids
+        elif self._map_grids is not None:
+            grids, by_row = self._map_grids, False  # one building map per instance
+
+        def overlap(pose: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+            grid_rows = None if grids is None else (rows if by_row else instance[rows])
+            return self.pool.overlap(pose, instance[rows], grids, grid_rows)
+
+        now = overlap(self.pose, torch.arange(self.num_envs))
+
+        def collides(pose: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+            return overlap(pose, rows) > now[rows]
+
+        return check_commands(
+            self.loco, self.pose, actions, collides, self.cfg.check_horizon, self.cfg.substeps
+        )
 
     def clearance(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
         """(N,) distance (m) from the footprint at ``pose`` to the nearest obstacle (0 outside the map).
@@ -314,6 +366,11 @@ class NavVecEnv:
         t0 = time.perf_counter()
         actions = self._validate_actions(actions)
         cfg = self.cfg
+        if cfg.collision_check:
+            t_check = time.perf_counter()
+            actions, replaced = self.check_commands(actions)
+            self.checks_replaced += replaced.long()
+            self.timing["check_s"] += time.perf_counter() - t_check
         velocity, fell = self.loco.step(actions)
         if not self.cfg.falls:
             fell = torch.zeros_like(fell)
@@ -380,6 +437,8 @@ class NavVecEnv:
                 "map_blocked": self.map_blocked[done_ids].clone(),
                 **{f"reward/{k}": v[done_ids].clone() for k, v in self.term_sums.items()},
             }
+            if cfg.collision_check:
+                infos["episode"]["checks_replaced"] = self.checks_replaced[done_ids].clone()
             if isinstance(self.planner, ReplanningPlanner):
                 ids_np = done_ids.numpy()
                 infos["episode"]["replans"] = torch.from_numpy(self.planner.replans[ids_np].copy())

@@ -146,17 +146,33 @@ class ScenePool:
         return inst, row.clamp(0, h - 1), col.clamp(0, w - 1), inside
 
     def collides(
-        self, pose: torch.Tensor, instance: torch.Tensor, grids: torch.Tensor | None = None
+        self,
+        pose: torch.Tensor,
+        instance: torch.Tensor,
+        grids: torch.Tensor | None = None,
+        grid_rows: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(N,) whether footprints at ``pose`` (N, 3) overlap obstacles of their instance (or leave its grid).
 
-        ``grids`` (N, H, W): one occupancy grid per row instead of the true ones.
+        ``grids`` (M, H, W): occupancy grids instead of the true ones, one per row, or the
+        grids ``grid_rows`` (N,) names for each row.
         """
+        return self.overlap(pose, instance, grids, grid_rows) > 0
+
+    def overlap(
+        self,
+        pose: torch.Tensor,
+        instance: torch.Tensor,
+        grids: torch.Tensor | None = None,
+        grid_rows: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(N,) how many of the footprint's sample points at ``pose`` lie on obstacles or off the grid (``collides``)."""
         inst, row, col, inside = self.footprint_cells(pose, instance)
         if grids is None:
-            return (self.occupied[inst, row, col] | ~inside).any(dim=1)
-        rows = torch.arange(pose.shape[0])[:, None].expand_as(row)
-        return (grids[rows, row, col] | ~inside).any(dim=1)
+            return (self.occupied[inst, row, col] | ~inside).sum(dim=1)
+        rows = torch.arange(pose.shape[0]) if grid_rows is None else grid_rows
+        rows = rows[:, None].expand_as(row)
+        return (grids[rows, row, col] | ~inside).sum(dim=1)
 
     def clearance(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
         """(N,) distance (m) from the footprint at ``pose`` to the nearest obstacle (0 off the grid)."""

@@ -18,6 +18,7 @@ their effect on the (vx, vy, wz) command, batched over envs, as data-driven para
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 
 import torch
 
@@ -55,12 +56,15 @@ class LocomotionModel:
         """Clip commands (N, 3) to the velocity limits."""
         return torch.maximum(torch.minimum(command, self.cmd_high), self.cmd_low)
 
-    def fall_demand(self, command: torch.Tensor) -> torch.Tensor:
-        """Which envs fall when ``command`` (N, 3, already delayed) is applied now."""
+    def fall_demand(self, command: torch.Tensor, velocity: torch.Tensor | None = None) -> torch.Tensor:
+        """Which envs fall when ``command`` (N, 3, already delayed) is applied now.
+
+        ``velocity``: the rows' velocity, if not the envs' own (a rollout's).
+        """
         p = self.params
+        v = self.velocity if velocity is None else velocity
         if not p.can_fall:
-            return torch.zeros(self.num_envs, dtype=torch.bool)
-        v = self.velocity
+            return torch.zeros(v.shape[0], dtype=torch.bool)
         lag = max(p.lag_tau, self.dt)
         dv = command - v
         moving = v[:, 0].abs() > 0.2
@@ -92,6 +96,36 @@ class LocomotionModel:
         speed_frac = (velocity[:, 0].abs() + velocity[:, 1].abs()) / float(self.cmd_high[0])
         self.phase = self.phase + 2 * math.pi * self.params.gait_frequency * self.dt * speed_frac.clamp(0, 1)
         return velocity, fell
+
+    def rollout(
+        self, command: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], steps: int, rows: torch.Tensor
+    ) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+        """The rows' noise-free response to ``command`` ((velocity (K, 3), rows) -> commands (K, 3)).
+
+        Yields (command, velocity (K, 3), fell (K,)) for each of the next ``steps`` control
+        steps, the command given at that step from the velocity before it: the commands
+        already queued (``command_delay_steps``) act first, then the lag and the acceleration
+        limits as in ``step``. The model's own state is not changed.
+        """
+        queue, velocity = self.queue[rows].clone(), self.velocity[rows].clone()
+        for _ in range(steps):
+            given = self.clip(command(velocity, rows))
+            queue = torch.cat([queue[:, 1:], given[:, None]], dim=1)
+            effective = queue[:, 0]
+            fell = self.fall_demand(effective, velocity)
+            target = velocity + self.alpha * (effective - velocity)
+            velocity = velocity + torch.maximum(
+                torch.minimum(target - velocity, self.max_step), -self.max_step
+            )
+            yield given, velocity, fell
+
+    @property
+    def safe_speed_drop(self) -> float:
+        """The largest cut of forward speed (m/s) in one command that does not make the robot fall."""
+        p = self.params
+        if not p.can_fall:
+            return math.inf
+        return 0.8 * p.max_brake_decel * max(p.lag_tau, self.dt)
 
     def camera_offset(self) -> torch.Tensor:
         """(N, 3) gait-induced camera offset: (up m, left m, yaw rad)."""

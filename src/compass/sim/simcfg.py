@@ -147,6 +147,13 @@ class SimCfg:
     scan: bool = False
     """With ``route="replanned"``: also observe ``scan``, the costmap ray-cast round the robot
     (``NavVecEnv.costmap_scan``; about 1 % of a 64-env step, 8 % of a one-env step)."""
+    collision_check: bool = False
+    """Check each command before the robot gets it, and replace one whose rollout collides or
+    falls (``compass.sim.safety``: Nav2's collision detection). It checks on what the route
+    is planned on: the ``replanned`` route's costmap, the true map for ``oracle``, the
+    building's map for ``planned`` and ``straight``."""
+    check_horizon: int = 10
+    """With ``collision_check``: control steps the check rolls a command ahead (10: 1 s)."""
     map_mismatch: float | None = None
     """Share of movable objects the building's map misses or misplaces, in [0, 1]; 0 = the
     true map, None = the family's default (``compass.sim.mapping.MAP_MISMATCH``)."""
@@ -174,6 +181,10 @@ class SimCfg:
             raise ValueError(why)
         if self.scan and self.route != "replanned":
             raise ValueError(f"scan needs route 'replanned' (its costmap), got route '{self.route}'")
+        if not (isinstance(self.check_horizon, int) and self.check_horizon >= 1):
+            raise ValueError(
+                f"check_horizon must be an integer >= 1 (control steps), got {self.check_horizon}"
+            )
         if not (
             isinstance(self.replan_hz, int | float) and math.isfinite(self.replan_hz) and self.replan_hz > 0
         ):

@@ -17,7 +17,7 @@ with no camera and no costmap of its own (the planner's own share of a score).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,11 +25,11 @@ import torch
 
 from compass.sim.embodiments import VelocityLimits
 from compass.sim.env import NavVecEnv
-from compass.sim.locomotion import integrate_pose
 from compass.sim.occupancy import OccupancyMap, traversal_radius
 from compass.sim.planner import RoutePlanner
 from compass.sim.replanner import ReplanningPlanner
 from compass.sim.route import resample, to_robot_frame
+from compass.sim.safety import Plan, candidates, first_safe
 
 
 @dataclass(frozen=True)
@@ -191,40 +191,40 @@ class Teacher:
     def safety_filter(self, command: torch.Tensor) -> torch.Tensor:
         """Replace commands whose simulated next ``safety_horizon`` steps collide on the believed map.
 
-        Tries, in order: the command, half its speed, turning in place either way, backing
-        up slowly, stopping. The next step is checked at the simulator's substeps.
+        ``compass.sim.safety.first_safe`` with the teacher's own simpler model of the robot
+        (acceleration limits only, no lag, delay or falls) and no braking candidate: the
+        command, half its speed, turning in place either way, backing up slowly, stopping.
         """
         env = self.env
-        v, w = command[:, 0:1], command[:, 2:3]
-        zero = torch.zeros_like(v)
-        turn = torch.where(w.abs() > 0.05, w.sign(), torch.ones_like(w)) * 0.8
-        candidates = [
-            command,
-            torch.cat([0.5 * v, command[:, 1:2], w], 1),
-            torch.cat([zero, zero, turn], 1),
-            torch.cat([zero, zero, -turn], 1),
-            torch.cat([zero - 0.2, zero, zero], 1),
-        ]
-        chosen = torch.zeros_like(command)
-        open_ = torch.ones(env.num_envs, dtype=torch.bool)
-        max_step = env.loco.max_step
         grids = self.planner.costmap.grids if isinstance(self.planner, ReplanningPlanner) else None
-        sub = env.cfg.substeps
-        for cand in candidates:
-            if not open_.any():
-                break
-            pose, vel = env.pose.clone(), env.loco.velocity.clone()
-            hit = torch.zeros(env.num_envs, dtype=torch.bool)
-            for k in range(self.cfg.safety_horizon):
-                vel = vel + torch.maximum(torch.minimum(cand - vel, max_step), -max_step)
-                parts = sub if k == 0 else 1  # the next step at the simulator's collision substeps
-                for _ in range(parts):
-                    pose = integrate_pose(pose, vel, env.cfg.dt / parts)
-                    hit |= env.collides(pose, env.instance, grids)
-            take = open_ & ~hit
-            chosen[take] = cand[take]
-            open_ &= hit
+        instance = env.instance
+
+        def collides(pose: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+            return env.collides(pose, instance[rows], grids, None if grids is None else rows)
+
+        chosen, _ = first_safe(
+            self._accel_rollout,
+            env.pose,
+            candidates(command, None),
+            collides,
+            self.cfg.safety_horizon,
+            env.cfg.substeps,
+            env.cfg.dt,
+            None,
+        )
         return chosen
+
+    def _accel_rollout(
+        self, plan: Plan, steps: int, rows: torch.Tensor
+    ) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+        """The teacher's model of the robot: its velocity moves towards the command within the acceleration limits."""
+        velocity = self.env.loco.velocity[rows].clone()
+        max_step = self.env.loco.max_step
+        never = torch.zeros(rows.numel(), dtype=torch.bool)
+        for _ in range(steps):
+            given = plan(velocity, rows)
+            velocity = velocity + torch.maximum(torch.minimum(given - velocity, max_step), -max_step)
+            yield given, velocity, never
 
     # ------------------------------------------------------------------ labels
     def path_ahead(self, num_points: int = 5) -> torch.Tensor:

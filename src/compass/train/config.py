@@ -76,6 +76,9 @@ class ResidualPPOCfg:
     (``compass.sim.env.NavVecEnv.costmap_scan``): side awareness from the map the route is
     planned on. Needs the ``replanned`` route; such a specialist is neither recorded for
     distillation nor exported."""
+    collision_check: bool = False
+    """Train with the simulator's collision check on (``SimCfg.collision_check``): each command
+    is checked on the replanning route's costmap before the robot gets it."""
     follower_actor: bool = False
     """The residual actor also sees the blind route follower's command on the same route
     (``compass.policies.compose.FollowerUse``: regulated pure pursuit, in units of the
@@ -184,6 +187,7 @@ class ResidualPPOCfg:
             route=self.route,
             blocked_share=self.blocked_share if self.route in MAP_ROUTES else None,
             scan=self.scan_actor,
+            collision_check=self.collision_check,
         )
         if self.reward_weights is not None:
             cfg = replace(cfg, reward_weights=dict(self.reward_weights))

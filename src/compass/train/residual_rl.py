@@ -131,6 +131,7 @@ def run_spec(cfg: ResidualPPOCfg) -> SpecialistSpec:
         tuple(str(b) for b in cfg.bodies),
         cfg.follower_actor,
         cfg.follower_base,
+        cfg.collision_check,
     )
 
 
@@ -154,6 +155,7 @@ def check_resumable(run_dir: str | Path, cfg: ResidualPPOCfg) -> None:
         ("scan_actor", saved.scan, spec.scan),
         ("follower_actor", saved.follower, spec.follower),
         ("follower_base", saved.follower_base, spec.follower_base),
+        ("collision_check", saved.collision_check, spec.collision_check),
         ("robots", _robots(saved), _robots(spec)),
     ):
         if a != b:

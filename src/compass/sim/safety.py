@@ -1,0 +1,148 @@
+"""A collision check between the policy and the gait: Nav2's collision detection, on the costmap.
+
+Nav2 robots do not send a controller's command to the base unchecked: regulated pure
+pursuit's ``use_collision_detection`` projects the command ahead on the costmap and stops
+the robot short of a predicted collision, and the ``collision_monitor`` node slows or
+stops it from the robot's own sensors. ``CollisionCheck`` is that layer here. Each step it
+rolls the robot's own velocity response (``LocomotionModel.rollout``: delay, lag and
+acceleration limits, without noise) forward for ``horizon`` control steps under the
+command, on the costmap the route is planned on (the building's map plus what the depth
+camera and the proximity ring sensed; nothing the robot has not sensed). A command whose
+rollout collides, or whose braking or turning demand would make the robot fall, is
+replaced by the first safe one of: half its speed, turning in place either way, backing
+up slowly, a quarter of its speed, turning in place slowly either way, braking along its
+arc as hard as the gait allows without a fall. With none safe, the robot brakes.
+
+It sees only what the planner believes, so an object not sensed yet, a misplaced one the
+camera has not cleared, and the gait's tracking noise still cause collisions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+
+import torch
+
+from compass.sim.locomotion import LocomotionModel, integrate_pose
+
+Collides = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+"""(poses (K, 3), rows (K,)) -> (K,) whether the footprints at those poses hit what row believes."""
+
+BACKUP_SPEED = 0.2
+"""m/s of the backing-up fallback."""
+TURN_RATE = 0.8
+"""rad/s of the turn-in-place fallbacks."""
+SLOW_TURN_RATE = 0.3
+"""rad/s of the slow turn-in-place fallbacks (a smaller sweep within the horizon, for tight spots)."""
+
+Plan = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+"""A candidate: (the rows' velocities (K, 3) at a step, the rows (K,)) -> the commands (K, 3) given then."""
+
+Rollout = Callable[[Plan, int, torch.Tensor], Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]]
+"""(plan, steps, rows) -> (command, velocity (K, 3), fell (K,)) each step (``LocomotionModel.rollout``)."""
+
+
+def _held(command: torch.Tensor) -> Plan:
+    """The plan that gives ``command`` (N, 3) at every step."""
+    return lambda _velocity, rows: command[rows]
+
+
+def candidates(command: torch.Tensor, speed_drop: float | None) -> list[Plan]:
+    """The command (N, 3), then the fallbacks, in order of preference.
+
+    Half its speed; turning in place either way; backing up slowly. With ``speed_drop``
+    (m/s), for the tight spots where those sweep too far within the horizon, then a quarter
+    of its speed and turning in place slowly either way, and last braking along its arc as
+    hard as the gait allows without a fall (``speed_drop`` m/s less each step), which is
+    also what a row gets when nothing is safe. Without it (the teacher's own filter), the
+    first five, and a stop when nothing is safe.
+    """
+    v, w = command[:, 0:1], command[:, 2:3]
+    zero = torch.zeros_like(v)
+    turn = torch.where(w.abs() > 0.05, w.sign(), torch.ones_like(w))
+    held = [
+        command,
+        torch.cat([0.5 * v, command[:, 1:2], w], 1),
+        torch.cat([zero, zero, TURN_RATE * turn], 1),
+        torch.cat([zero, zero, -TURN_RATE * turn], 1),
+        torch.cat([zero - BACKUP_SPEED, zero, zero], 1),
+    ]
+    if speed_drop is not None:
+        held += [
+            torch.cat([0.25 * v, command[:, 1:2], w], 1),
+            torch.cat([zero, zero, SLOW_TURN_RATE * turn], 1),
+            torch.cat([zero, zero, -SLOW_TURN_RATE * turn], 1),
+        ]
+    plans: list[Plan] = [_held(c) for c in held]
+    if speed_drop is None:
+        return plans
+    curvature = torch.where(v.abs() > 0.05, w / v.abs().clamp_min(0.05), zero)
+
+    def brake(velocity: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        speed = velocity[:, 0:1]
+        vx = torch.sign(speed) * (speed.abs() - speed_drop).clamp_min(0.0)
+        return torch.cat([vx, torch.zeros_like(vx), curvature[rows] * vx.abs()], 1)
+
+    return [*plans, brake]
+
+
+def first_safe(
+    rollout: Rollout,
+    pose: torch.Tensor,
+    plans: list[Plan],
+    collides: Collides,
+    horizon: int,
+    substeps: int,
+    dt: float,
+    fallback: int | None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(commands (N, 3), replaced (N,) bool): each row's first plan whose rollout is safe.
+
+    Safe: no collision on what the row believes and no fall within ``horizon`` steps. A row
+    with no safe plan gets the first command of plan ``fallback`` (None: a stop). The first
+    step is checked at the simulator's ``substeps``, the rest once a step; rows are rolled
+    out only while they need a plan.
+    """
+    n = pose.shape[0]
+    chosen = torch.zeros(n, 3)
+    open_rows = torch.arange(n)
+    passed = open_rows
+    last_resort = torch.zeros(n, 3)
+    for k, plan in enumerate(plans):
+        if open_rows.numel() == 0:
+            break
+        rows = open_rows
+        p = pose[rows]
+        hit = torch.zeros(rows.numel(), dtype=torch.bool)
+        first: torch.Tensor | None = None
+        for step, (given, velocity, fell) in enumerate(rollout(plan, horizon, rows)):
+            first = given if first is None else first
+            hit |= fell
+            parts = substeps if step == 0 else 1
+            for _ in range(parts):
+                p = integrate_pose(p, velocity, dt / parts)
+                hit |= collides(p, rows)
+        assert first is not None
+        chosen[rows[~hit]] = first[~hit]
+        if k == 0:
+            passed = rows[~hit]
+        if k == fallback:
+            last_resort[rows] = first
+        open_rows = rows[hit]
+    chosen[open_rows] = last_resort[open_rows]
+    replaced = torch.ones(n, dtype=torch.bool)
+    replaced[passed] = False
+    return chosen, replaced
+
+
+def check_commands(
+    loco: LocomotionModel,
+    pose: torch.Tensor,
+    command: torch.Tensor,
+    collides: Collides,
+    horizon: int,
+    substeps: int,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``SimCfg.collision_check``: ``first_safe`` on the robot's own response, braking as the last resort."""
+    plans = candidates(command, loco.safe_speed_drop)
+    return first_safe(loco.rollout, pose, plans, collides, horizon, substeps, loco.dt, len(plans) - 1)

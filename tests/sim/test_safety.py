@@ -1,0 +1,97 @@
+"""The collision check (``SimCfg.collision_check``, ``compass.sim.safety``)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from compass.sim.embodiments import get_embodiment
+from compass.sim.locomotion import LocomotionModel
+from compass.sim.simcfg import SimCfg
+from tests.conftest import make_env
+
+FORWARD = torch.tensor([[1.0, 0.0, 0.0]])
+START, GOAL = [5.2, 6.0, 0.0], [8.0, 6.0, 0.0]  # facing WALL (x = 5.9 to 6.1) at full speed ahead
+
+
+def test_rollout_is_the_models_own_response_and_changes_nothing():
+    emb = get_embodiment("h1")
+    emb = dataclasses.replace(emb, locomotion=dataclasses.replace(emb.locomotion, tracking_noise=0.0))
+    m = LocomotionModel(emb, 2, 0.1, torch.Generator().manual_seed(0))
+    m.reset(torch.arange(2))
+    m.step(torch.tensor([[0.8, 0.0, 0.3], [0.2, 0.0, -0.5]]))  # a command already queued (H1's delay)
+    before = (m.velocity.clone(), m.queue.clone())
+    command = torch.tensor([[0.0, 0.0, 1.0]])
+    predicted = [
+        (v.clone(), f.clone()) for _, v, f in m.rollout(lambda _v, _rows: command, 6, torch.tensor([1]))
+    ]
+    assert torch.equal(m.velocity, before[0]) and torch.equal(m.queue, before[1])
+    for velocity, fell in predicted:
+        stepped, stepped_fell = m.step(torch.cat([torch.zeros(1, 3), command]))
+        assert torch.allclose(velocity[0], stepped[1], atol=1e-6)
+        assert bool(fell[0]) == bool(stepped_fell[1])
+    assert not torch.allclose(predicted[0][0], command)  # the lag acts
+
+
+def _drive(env, steps: int, clear_costmap: bool = False) -> tuple[bool, int]:
+    """Forward at full speed from START; (collided, commands replaced)."""
+    env.place([0], torch.tensor([START]), torch.tensor([GOAL]), instance=0)
+    collided = False
+    for _ in range(steps):
+        if clear_costmap:
+            env.planner.costmap.grids[:] = False
+        _, _, term, _, info = env.step(FORWARD)
+        collided |= bool(info["collision"][0])
+        if term[0]:
+            break
+    return collided, int(env.checks_replaced[0])
+
+
+@pytest.mark.parametrize("route", ["replanned", "planned", "oracle", "straight"])
+@pytest.mark.parametrize("robot", ["h1", "g1"])
+def test_the_check_keeps_a_robot_off_a_wall_it_knows_without_a_fall(wall_scene, robot, route):
+    assert _drive(make_env(wall_scene, robot, route=route), 20)[0]  # unchecked, it walks into the wall
+    env = make_env(wall_scene, robot, route=route, collision_check=True)
+    env.place([0], torch.tensor([START]), torch.tensor([GOAL]), instance=0)
+    fell = replaced = 0
+    for _ in range(30):
+        _, _, term, _, info = env.step(FORWARD)
+        assert not info["collision"][0]
+        fell += int(info["fall"][0])
+        replaced = int(env.checks_replaced[0])
+        if term[0]:
+            break
+    assert fell == 0 and replaced > 0
+
+
+def test_the_check_reads_only_the_costmap(wall_scene):
+    env = make_env(wall_scene, "h1", collision_check=True)
+    collided, replaced = _drive(env, 20, clear_costmap=True)  # it believes nothing is there
+    assert collided and replaced == 0
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"check_horizon": 0}, "check_horizon must be an integer >= 1"),
+        ({"check_horizon": 2.5}, "check_horizon must be an integer >= 1"),
+    ],
+)
+def test_bad_check_settings_are_refused(fields, message):
+    with pytest.raises(ValueError, match=message):
+        SimCfg(**fields)
+
+
+def test_a_robot_touching_a_marked_cell_may_still_drive_off_it(open_scene):
+    env = make_env(open_scene, "h1", collision_check=True)
+    env.place([0], torch.tensor([[6.0, 6.0, 0.0]]), torch.tensor([[9.0, 6.0, 0.0]]), instance=0)
+    _, row, col, _ = env.pool.footprint_cells(env.pose, env.instance)
+    back = int(col[0].argmin())  # the footprint point furthest back
+    env.planner.costmap.grids[0, row[0, back], col[0, back]] = True
+    assert env.collides(env.pose, env.instance, env.planner.costmap.grids)[0]  # it believes it touches
+    commands, replaced = env.check_commands(torch.tensor([[0.5, 0.0, 0.0]]))
+    assert not replaced[0] and torch.equal(commands, torch.tensor([[0.5, 0.0, 0.0]]))
+    commands, replaced = env.check_commands(torch.tensor([[-0.5, 0.0, 0.0]]))  # backing further onto it
+    assert replaced[0]
