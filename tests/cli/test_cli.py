@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -172,8 +173,6 @@ def test_train_rl_on_a_comma_list_trains_one_policy_shared_by_those_robots(tiny_
 def test_eval_with_a_body_estimator_fills_in_what_the_robot_file_leaves_out(
     tmp_path: Path, tiny_generalist_run: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import json
-
     est = tmp_path / "est"
     sets = ["--set", "bodies=6", "--set", "drives=4", "--set", "steps=20", "--set", "hidden=[32]"]
     assert main(["train", "estimator", "--out", str(est), *sets]) == 0
@@ -219,3 +218,17 @@ def test_eval_with_a_body_estimator_fills_in_what_the_robot_file_leaves_out(
     assert main([*evaluate, "--estimate", "all"]) == 2 and "needs --estimator" in _only_error_line(capsys)
     teacher = ["eval", "--policy", "teacher", "--scenes", "office", "--trials", "1", "--estimator", str(est)]
     assert main([*teacher, "--estimate", "all"]) == 2 and "no embedding" in _only_error_line(capsys)
+
+
+def test_eval_drives_behind_the_collision_check_unless_told_off(tmp_path, capsys):
+    results = {}
+    for check in ("on", "off"):
+        out = tmp_path / f"{check}.json"
+        argv = ["eval", "--policy", "follower", "--embodiment", "h1", "--scenes", "office", "--trials", "2",
+                "--num-envs", "2", "--collision-check", check, "--out", str(out)]  # fmt: skip
+        assert main(argv) == 0
+        results[check] = json.loads(out.read_text())["results"][0]
+    capsys.readouterr()
+    assert results["on"]["collision_check"] and results["on"]["checks_replaced"] is not None
+    assert not results["off"]["collision_check"] and results["off"]["checks_replaced"] is None
+    assert main(["eval", "--policy", "follower", "--collision-check", "maybe"]) == 2

@@ -250,3 +250,13 @@ def test_the_table_names_every_failure_cause_and_older_cells_as_unknown(tmp_path
     spec = rows["residual RL specialist"].split(" | ")
     assert spec[3:6] == ["", "25", ""] and spec[7] == "12"  # collision unmapped, stalled (% of trials)
     assert rows["X-Mobility-style base"].rstrip(" |").endswith("50")  # unknown: every failure
+
+
+def test_the_default_tasks_title_says_whether_the_cells_drove_behind_the_collision_check():
+    from compass.eval.benchmark import _check_title
+
+    assert (
+        _check_title([{"collision_check": True}, {"collision_check": True}]) == ", behind the collision check"
+    )
+    assert _check_title([{"collision_check": False}, {}]) == ""  # older results: no check recorded
+    assert "some cells" in _check_title([{"collision_check": True}, {"collision_check": False}])

@@ -105,7 +105,9 @@ def _sections(run: Path, cfg: EvalCfg, robots: list[str]) -> tuple[str, str]:
         f"{info.get('machine', 'machine not recorded')}. Mean SR % ± SE over "
         f"{', '.join(scenes)}; {cfg.trials} trials per family ({cfg.reference_trials or cfg.trials} "
         "for the references). Task: the route "
-        f"{ROUTE_TITLES.get(cfg.route or 'replanned', cfg.route or 'replanned')}.",
+        f"{ROUTE_TITLES.get(cfg.route or 'replanned', cfg.route or 'replanned')}"
+        + (", every robot behind the collision check" if cfg.collision_check else "")
+        + ".",
         "",
         f"Stages run: {ran or 'not recorded'}."
         + (f" Not evaluated in this run: {', '.join(LABELS[m] for m in missing)}." if missing else ""),

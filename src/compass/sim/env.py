@@ -330,14 +330,21 @@ class NavVecEnv:
             grid_rows = None if grids is None else (rows if by_row else instance[rows])
             return self.pool.overlap(pose, instance[rows], grids, grid_rows)
 
-        now = overlap(self.pose, torch.arange(self.num_envs))
+        active = torch.nonzero(~self.parked).flatten()  # a parked env's command moves nothing
+        chosen, replaced = actions.clone(), torch.zeros(self.num_envs, dtype=torch.bool)
+        if active.numel() == 0:
+            return chosen, replaced
+        now = torch.zeros(self.num_envs, dtype=torch.long)
+        now[active] = overlap(self.pose[active], active)
 
         def collides(pose: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
             return overlap(pose, rows) > now[rows]
 
-        return check_commands(
-            self.loco, self.pose, actions, collides, self.cfg.check_horizon, self.cfg.substeps
+        cfg = self.cfg
+        chosen[active], replaced[active] = check_commands(
+            self.loco, self.pose, actions, collides, cfg.check_horizon, cfg.substeps, active
         )
+        return chosen, replaced
 
     def clearance(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
         """(N,) distance (m) from the footprint at ``pose`` to the nearest obstacle (0 outside the map).

@@ -3,15 +3,17 @@
 Nav2 robots do not send a controller's command to the base unchecked: regulated pure
 pursuit's ``use_collision_detection`` projects the command ahead on the costmap and stops
 the robot short of a predicted collision, and the ``collision_monitor`` node slows or
-stops it from the robot's own sensors. ``CollisionCheck`` is that layer here. Each step it
-rolls the robot's own velocity response (``LocomotionModel.rollout``: delay, lag and
-acceleration limits, without noise) forward for ``horizon`` control steps under the
-command, on the costmap the route is planned on (the building's map plus what the depth
-camera and the proximity ring sensed; nothing the robot has not sensed). A command whose
-rollout collides, or whose braking or turning demand would make the robot fall, is
-replaced by the first safe one of: half its speed, turning in place either way, backing
-up slowly, a quarter of its speed, turning in place slowly either way, braking along its
-arc as hard as the gait allows without a fall. With none safe, the robot brakes.
+stops it from the robot's own sensors. ``check_commands`` (``SimCfg.collision_check``) is
+that layer here. Each step it rolls the robot's own velocity response
+(``LocomotionModel.rollout``: delay, lag and acceleration limits, without noise) forward for
+``horizon`` control steps under the command, on what the route is planned on (on the
+default task the costmap: the building's map plus what the depth camera and the proximity
+ring sensed). A command whose rollout covers more occupied cells than the robot does now,
+or whose braking or turning demand would make it fall, is replaced by the first safe one
+of: half its speed, turning in place either way, backing up slowly, a quarter of its speed,
+turning in place slowly either way, braking along its arc as hard as the gait allows
+without a fall. With none safe, the robot brakes. The teacher's own filter
+(``Teacher.safety_filter``) is the same loop, ``first_safe``, with a simpler robot model.
 
 It sees only what the planner believes, so an object not sensed yet, a misplaced one the
 camera has not cleared, and the gait's tracking noise still cause collisions.
@@ -95,44 +97,68 @@ def first_safe(
     substeps: int,
     dt: float,
     fallback: int | None,
+    rows: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(commands (N, 3), replaced (N,) bool): each row's first plan whose rollout is safe.
+    """(commands (K, 3), replaced (K,) bool): each row's first plan whose rollout is safe.
 
     Safe: no collision on what the row believes and no fall within ``horizon`` steps. A row
     with no safe plan gets the first command of plan ``fallback`` (None: a stop). The first
-    step is checked at the simulator's ``substeps``, the rest once a step; rows are rolled
-    out only while they need a plan.
+    step is checked at the simulator's ``substeps``, the rest once a step. Every row rolls
+    out the first plan; the rows it leaves unsafe roll out all the others in one batch.
+    ``rows`` (K,): check only these of the N poses (default: all), in their order.
     """
-    n = pose.shape[0]
-    chosen = torch.zeros(n, 3)
-    open_rows = torch.arange(n)
-    passed = open_rows
-    last_resort = torch.zeros(n, 3)
-    for k, plan in enumerate(plans):
-        if open_rows.numel() == 0:
-            break
-        rows = open_rows
-        p = pose[rows]
-        hit = torch.zeros(rows.numel(), dtype=torch.bool)
-        first: torch.Tensor | None = None
-        for step, (given, velocity, fell) in enumerate(rollout(plan, horizon, rows)):
-            first = given if first is None else first
-            hit |= fell
-            parts = substeps if step == 0 else 1
-            for _ in range(parts):
-                p = integrate_pose(p, velocity, dt / parts)
-                hit |= collides(p, rows)
-        assert first is not None
-        chosen[rows[~hit]] = first[~hit]
-        if k == 0:
-            passed = rows[~hit]
-        if k == fallback:
-            last_resort[rows] = first
-        open_rows = rows[hit]
-    chosen[open_rows] = last_resort[open_rows]
-    replaced = torch.ones(n, dtype=torch.bool)
-    replaced[passed] = False
-    return chosen, replaced
+    every = torch.arange(pose.shape[0]) if rows is None else rows
+    hit, first = _rollout_hits(rollout, pose, plans[0], every, collides, horizon, substeps, dt)
+    chosen = torch.where(hit[:, None], torch.zeros_like(first), first)
+    where_open = torch.nonzero(hit).flatten()  # positions in ``every``
+    m, rest = where_open.numel(), plans[1:]
+    if m == 0 or not rest:
+        return chosen, hit
+    k = len(rest)
+
+    def batch(velocity: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:
+        return torch.cat(
+            [plan(velocity[j * m : (j + 1) * m], ids[j * m : (j + 1) * m]) for j, plan in enumerate(rest)]
+        )
+
+    ids = every[where_open].repeat(k)  # plan j + 1 on the block j * m ... (j + 1) * m
+    hits, firsts = _rollout_hits(rollout, pose, batch, ids, collides, horizon, substeps, dt)
+    safe = ~hits.view(k, m)
+    firsts = firsts.view(k, m, 3)
+    found = safe.any(dim=0)
+    pick = safe.to(torch.uint8).argmax(dim=0)  # the first safe plan of each open row
+    columns = torch.arange(m)
+    chosen[where_open[found]] = firsts[pick[found], columns[found]]
+    if fallback == 0:
+        chosen[where_open[~found]] = first[where_open[~found]]
+    elif fallback is not None:
+        chosen[where_open[~found]] = firsts[fallback - 1, columns[~found]]
+    return chosen, hit
+
+
+def _rollout_hits(
+    rollout: Rollout,
+    pose: torch.Tensor,
+    plan: Plan,
+    rows: torch.Tensor,
+    collides: Collides,
+    horizon: int,
+    substeps: int,
+    dt: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(hit (K,), first command (K, 3)) of ``plan``'s rollout for ``rows`` (repeats allowed)."""
+    p = pose[rows]
+    hit = torch.zeros(rows.numel(), dtype=torch.bool)
+    first: torch.Tensor | None = None
+    for step, (given, velocity, fell) in enumerate(rollout(plan, horizon, rows)):
+        first = given if first is None else first
+        hit |= fell
+        parts = substeps if step == 0 else 1
+        for _ in range(parts):
+            p = integrate_pose(p, velocity, dt / parts)
+            hit |= collides(p, rows)
+    assert first is not None
+    return hit, first
 
 
 def check_commands(
@@ -142,7 +168,11 @@ def check_commands(
     collides: Collides,
     horizon: int,
     substeps: int,
+    rows: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """``SimCfg.collision_check``: ``first_safe`` on the robot's own response, braking as the last resort."""
+    """``SimCfg.collision_check``: ``first_safe`` on the robot's own response, braking as the last resort.
+
+    ``command`` (N, 3) for all N poses; ``rows``: check only these (the outputs are theirs).
+    """
     plans = candidates(command, loco.safe_speed_drop)
-    return first_safe(loco.rollout, pose, plans, collides, horizon, substeps, loco.dt, len(plans) - 1)
+    return first_safe(loco.rollout, pose, plans, collides, horizon, substeps, loco.dt, len(plans) - 1, rows)
