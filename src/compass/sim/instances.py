@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from torch import Tensor
 
 from compass.config import ConfigError
 from compass.sim.embodiments import Embodiment
@@ -145,34 +146,43 @@ class ScenePool:
         h, w = self.occupied.shape[1:]
         return inst, row.clamp(0, h - 1), col.clamp(0, w - 1), inside
 
-    def collides(
+    def blocked_points(
         self,
         pose: torch.Tensor,
         instance: torch.Tensor,
         grids: torch.Tensor | None = None,
         grid_rows: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """(N,) whether footprints at ``pose`` (N, 3) overlap obstacles of their instance (or leave its grid).
+        """(N, P) which footprint sample points at ``pose`` (N, 3) lie on obstacles of their instance or off its grid.
 
         ``grids`` (M, H, W): occupancy grids instead of the true ones, one per row, or the
         grids ``grid_rows`` (N,) names for each row.
         """
-        return self.overlap(pose, instance, grids, grid_rows) > 0
+        inst, row, col, inside = self.footprint_cells(pose, instance)
+        if grids is None:
+            return self.occupied[inst, row, col] | ~inside
+        rows = torch.arange(pose.shape[0]) if grid_rows is None else grid_rows
+        return grids[rows[:, None].expand_as(row), row, col] | ~inside
+
+    def collides(
+        self,
+        pose: torch.Tensor,
+        instance: torch.Tensor,
+        grids: Tensor | None = None,
+        grid_rows: Tensor | None = None,
+    ) -> torch.Tensor:
+        """(N,) whether the footprints overlap obstacles (the arguments of ``blocked_points``)."""
+        return self.blocked_points(pose, instance, grids, grid_rows).any(dim=1)
 
     def overlap(
         self,
         pose: torch.Tensor,
         instance: torch.Tensor,
-        grids: torch.Tensor | None = None,
-        grid_rows: torch.Tensor | None = None,
+        grids: Tensor | None = None,
+        grid_rows: Tensor | None = None,
     ) -> torch.Tensor:
-        """(N,) how many of the footprint's sample points at ``pose`` lie on obstacles or off the grid (``collides``)."""
-        inst, row, col, inside = self.footprint_cells(pose, instance)
-        if grids is None:
-            return (self.occupied[inst, row, col] | ~inside).sum(dim=1)
-        rows = torch.arange(pose.shape[0]) if grid_rows is None else grid_rows
-        rows = rows[:, None].expand_as(row)
-        return (grids[rows, row, col] | ~inside).sum(dim=1)
+        """(N,) how many footprint points lie on obstacles (the collision check's measure; as ``collides``)."""
+        return self.blocked_points(pose, instance, grids, grid_rows).sum(dim=1)
 
     def clearance(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
         """(N,) distance (m) from the footprint at ``pose`` to the nearest obstacle (0 off the grid)."""
