@@ -1,8 +1,9 @@
 r"""Failed episodes of a policy, drawn top-down on the world and its map (a PNG gallery).
 
 Runs the policy (a run folder, or ``teacher`` / ``follower``) on one scene family as the
-benchmark does (the run's camera, the default task, or ``--route``) until ``--failures`` episodes have failed (only those whose map route is
-blocked, with ``--blocked``), then draws each on the simulator's own map picture
+benchmark does (the run's camera, the default task behind the collision check, or ``--route``
+and ``--collision-check off``) until ``--failures`` episodes have failed (only those whose map
+route is blocked, with ``--blocked``), then draws each on the simulator's own map picture
 (``compass.sim.viz.drawing.map_background``: what blocks the robot, what the building's map
 misses, what it shows where nothing stands), with the route planned at the start (green
 dashes), the robot's path (blue line) and the goal; under each, the camera image five control
@@ -139,7 +140,8 @@ def draw(env: NavVecEnv, shown: list[dict], out: Path) -> None:
         plt.Line2D([], [], color="tab:blue", label="robot's path (x: end)"),
     ]
     fig.legend(handles=keys, loc="lower center", ncol=6, fontsize=9, bbox_to_anchor=(0.5, -0.04))
-    fig.suptitle(f"{env.embodiment.name} on {env.cfg.scene}: failed episodes", fontsize=12)
+    check = ", behind the collision check" if env.cfg.collision_check else ""
+    fig.suptitle(f"{env.embodiment.name} on {env.cfg.scene}: failed episodes{check}", fontsize=12)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=80, bbox_inches="tight")
 
@@ -166,6 +168,12 @@ def main() -> None:
     parser.add_argument(
         "--cause", default=None, help=f"only failures of this cause: one of {', '.join(CAUSES)}"
     )
+    parser.add_argument(
+        "--collision-check",
+        choices=("on", "off"),
+        default="on",
+        help="drive behind the simulator's collision check, as the benchmark's default task does (default: on)",
+    )
     parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--seed", type=int, default=0)
@@ -189,6 +197,7 @@ def main() -> None:
         camera=camera or get_preset(args.preset).camera,  # a run's own; the preset's for the references
         seed=args.seed,
         route=args.route or trained_route,
+        collision_check=args.collision_check == "on",
     )
     env = NavVecEnv(cfg)
     policy = closed_loop(factory(env))
@@ -202,6 +211,7 @@ def main() -> None:
                 "policy": args.policy,
                 "embodiment": args.embodiment,
                 "scene": args.scene,
+                "collision_check": cfg.collision_check,
                 "episodes": len(episodes),
                 "blocked": len(blocked),
                 "blocked_successes": sum(e["outcome"] == "success" for e in blocked),

@@ -25,6 +25,7 @@ def test_the_follower_fails_in_the_office_and_is_drawn(tmp_path):
     assert run.returncode == 0, run.stderr[-2000:]
     report = json.loads(run.stdout.strip().splitlines()[-1])
     assert report["policy"] == "follower"
+    assert report["collision_check"] is True  # the benchmark's default task
     assert report["shown"] == 1 and report["episodes"] >= 1
     failed = sum(report["shown_outcomes"].values())
     assert failed == 1 and sum(report["causes"].values()) >= 1  # every failure has a cause

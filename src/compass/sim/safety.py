@@ -146,18 +146,23 @@ def _rollout_hits(
     substeps: int,
     dt: float,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(hit (K,), first command (K, 3)) of ``plan``'s rollout for ``rows`` (repeats allowed)."""
+    """(hit (K,), first command (K, 3)) of ``plan``'s rollout for ``rows`` (repeats allowed).
+
+    The poses of the whole rollout are looked up in one ``collides`` call.
+    """
     p = pose[rows]
     hit = torch.zeros(rows.numel(), dtype=torch.bool)
     first: torch.Tensor | None = None
+    poses = []
     for step, (given, velocity, fell) in enumerate(rollout(plan, horizon, rows)):
         first = given if first is None else first
         hit |= fell
         parts = substeps if step == 0 else 1
         for _ in range(parts):
             p = integrate_pose(p, velocity, dt / parts)
-            hit |= collides(p, rows)
+            poses.append(p)
     assert first is not None
+    hit |= collides(torch.cat(poses), rows.repeat(len(poses))).view(len(poses), -1).any(dim=0)
     return hit, first
 
 
