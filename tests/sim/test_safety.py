@@ -7,6 +7,7 @@ import dataclasses
 import pytest
 import torch
 
+from compass.sim import safety
 from compass.sim.embodiments import get_embodiment
 from compass.sim.locomotion import LocomotionModel
 from compass.sim.simcfg import SimCfg
@@ -33,6 +34,26 @@ def test_rollout_is_the_models_own_response_and_changes_nothing():
         assert torch.allclose(velocity[0], stepped[1], atol=1e-6)
         assert bool(fell[0]) == bool(stepped_fell[1])
     assert not torch.allclose(predicted[0][0], command)  # the lag acts
+
+
+def test_the_check_keeps_a_margin_from_the_fall_limits_for_the_tracking_noise():
+    """G1 walking at 0.9 of the speed it can stop from: turning in place would not make it fall
+
+    in the noise-free rollout, but is within ``FALL_MARGIN`` of the limit, so the check brakes instead."""
+    m = LocomotionModel(get_embodiment("g1"), 1, 0.1, torch.Generator().manual_seed(0))
+    p = m.params
+    v = 0.9 * p.max_brake_decel * max(p.lag_tau, m.dt)
+    m.velocity[:] = torch.tensor([v, 0.0, 0.0])
+    m.queue[:] = torch.tensor([v, 0.0, 0.0])  # walking straight on, steadily
+    turn = torch.tensor([[0.0, 0.0, 0.8]])
+    assert not m.fall_demand(turn)[0] and m.fall_demand(turn, margin=safety.FALL_MARGIN)[0]
+    free = lambda pose, _rows: torch.zeros(pose.shape[0], dtype=torch.bool)  # noqa: E731
+    chosen, replaced = safety.check_commands(m, torch.zeros(1, 3), turn, free, 10, 2)
+    assert replaced[0] and chosen[0, 0] > 0.0  # still moving on, braking along its arc
+    assert not m.fall_demand(chosen)[0]
+    easy = torch.tensor([[0.5 * v, 0.0, 0.0]])  # a cut the gait takes with room to spare
+    chosen, replaced = safety.check_commands(m, torch.zeros(1, 3), easy, free, 10, 2)
+    assert not replaced[0] and torch.equal(chosen, easy)
 
 
 def _drive(env, steps: int, clear_costmap: bool = False) -> tuple[bool, int]:

@@ -56,10 +56,14 @@ class LocomotionModel:
         """Clip commands (N, 3) to the velocity limits."""
         return torch.maximum(torch.minimum(command, self.cmd_high), self.cmd_low)
 
-    def fall_demand(self, command: torch.Tensor, velocity: torch.Tensor | None = None) -> torch.Tensor:
+    def fall_demand(
+        self, command: torch.Tensor, velocity: torch.Tensor | None = None, margin: float = 1.0
+    ) -> torch.Tensor:
         """Which envs fall when ``command`` (N, 3, already delayed) is applied now.
 
-        ``velocity``: the rows' velocity, if not the envs' own (a rollout's).
+        ``velocity``: the rows' velocity, if not the envs' own (a rollout's). ``margin``
+        scales every fall limit (below 1: a prediction that keeps that share of each limit
+        in reserve).
         """
         p = self.params
         v = self.velocity if velocity is None else velocity
@@ -73,9 +77,9 @@ class LocomotionModel:
         lateral_demand = dv[:, 1].abs() / lag
         centripetal = (v[:, 0] * command[:, 2]).abs()
         return (
-            (brake_demand > p.max_brake_decel)
-            | (lateral_demand > p.max_lateral_accel)
-            | (centripetal > p.max_centripetal)
+            (brake_demand > margin * p.max_brake_decel)
+            | (lateral_demand > margin * p.max_lateral_accel)
+            | (centripetal > margin * p.max_centripetal)
         )
 
     def step(self, command: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -98,21 +102,26 @@ class LocomotionModel:
         return velocity, fell
 
     def rollout(
-        self, command: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], steps: int, rows: torch.Tensor
+        self,
+        command: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        steps: int,
+        rows: torch.Tensor,
+        fall_margin: float = 1.0,
     ) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
         """The rows' noise-free response to ``command`` ((velocity (K, 3), rows) -> commands (K, 3)).
 
         Yields (command, velocity (K, 3), fell (K,)) for each of the next ``steps`` control
         steps, the command given at that step from the velocity before it: the commands
         already queued (``command_delay_steps``) act first, then the lag and the acceleration
-        limits as in ``step``. The model's own state is not changed.
+        limits as in ``step``. The model's own state is not changed. ``fall_margin``: the
+        ``fall_demand`` margin of the prediction (1: the gait's own limits).
         """
         queue, velocity = self.queue[rows].clone(), self.velocity[rows].clone()
         for _ in range(steps):
             given = self.clip(command(velocity, rows))
             queue = torch.cat([queue[:, 1:], given[:, None]], dim=1)
             effective = queue[:, 0]
-            fell = self.fall_demand(effective, velocity)
+            fell = self.fall_demand(effective, velocity, fall_margin)
             target = velocity + self.alpha * (effective - velocity)
             velocity = velocity + torch.maximum(
                 torch.minimum(target - velocity, self.max_step), -self.max_step

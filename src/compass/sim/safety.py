@@ -9,7 +9,7 @@ that layer here. Each step it rolls the robot's own velocity response
 ``horizon`` control steps under the command, on what the route is planned on (on the
 default task the costmap: the building's map plus what the depth camera and the proximity
 ring sensed). A command whose rollout covers more occupied cells than the robot does now,
-or whose braking or turning demand would make it fall, is replaced by the first safe one
+or whose braking or turning demand exceeds ``FALL_MARGIN`` of a fall limit, is replaced by the first safe one
 of: half its speed, turning in place either way, backing up slowly, a quarter of its speed,
 turning in place slowly either way, braking along its arc as hard as the gait allows
 without a fall. With none safe, the robot brakes. The teacher's own filter
@@ -36,6 +36,11 @@ TURN_RATE = 0.8
 """rad/s of the turn-in-place fallbacks."""
 SLOW_TURN_RATE = 0.3
 """rad/s of the slow turn-in-place fallbacks (a smaller sweep within the horizon, for tight spots)."""
+FALL_MARGIN = 0.85
+"""Share of each fall limit a checked rollout may use: the rest is kept for the gait's tracking
+noise, which the noise-free rollout does not see (without it G1, at 8 % noise, fell on 9 % of
+office trials, each time braking from a speed the rollout put just under the limit). The
+braking fallback uses 0.8 of the braking limit (``LocomotionModel.safe_speed_drop``), so it stays safe."""
 
 Plan = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """A candidate: (the rows' velocities (K, 3) at a step, the rows (K,)) -> the commands (K, 3) given then."""
@@ -180,4 +185,8 @@ def check_commands(
     ``command`` (N, 3) for all N poses; ``rows``: check only these (the outputs are theirs).
     """
     plans = candidates(command, loco.safe_speed_drop)
-    return first_safe(loco.rollout, pose, plans, collides, horizon, substeps, loco.dt, len(plans) - 1, rows)
+
+    def rollout(plan: Plan, steps: int, ids: torch.Tensor):
+        return loco.rollout(plan, steps, ids, fall_margin=FALL_MARGIN)
+
+    return first_safe(rollout, pose, plans, collides, horizon, substeps, loco.dt, len(plans) - 1, rows)
