@@ -328,7 +328,7 @@ class NavVecEnv:
 
         def overlap(pose: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
             grid_rows = None if grids is None else (rows if by_row else instance[rows])
-            return self.pool.overlap(pose, instance[rows], grids, grid_rows)
+            return self.pool.blocked_points(pose, instance[rows], grids, grid_rows).sum(dim=1)
 
         active = torch.nonzero(~self.parked).flatten()  # a parked env's command moves nothing
         chosen, replaced = actions.clone(), torch.zeros(self.num_envs, dtype=torch.bool)

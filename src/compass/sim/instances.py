@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from torch import Tensor
 
 from compass.config import ConfigError
 from compass.sim.embodiments import Embodiment
@@ -156,7 +155,8 @@ class ScenePool:
         """(N, P) which footprint sample points at ``pose`` (N, 3) lie on obstacles of their instance or off its grid.
 
         ``grids`` (M, H, W): occupancy grids instead of the true ones, one per row, or the
-        grids ``grid_rows`` (N,) names for each row.
+        grids ``grid_rows`` (N,) names for each row. ``collides`` asks whether any is; the
+        collision check counts them.
         """
         inst, row, col, inside = self.footprint_cells(pose, instance)
         if grids is None:
@@ -168,21 +168,11 @@ class ScenePool:
         self,
         pose: torch.Tensor,
         instance: torch.Tensor,
-        grids: Tensor | None = None,
-        grid_rows: Tensor | None = None,
+        grids: torch.Tensor | None = None,
+        grid_rows: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(N,) whether the footprints overlap obstacles (the arguments of ``blocked_points``)."""
         return self.blocked_points(pose, instance, grids, grid_rows).any(dim=1)
-
-    def overlap(
-        self,
-        pose: torch.Tensor,
-        instance: torch.Tensor,
-        grids: Tensor | None = None,
-        grid_rows: Tensor | None = None,
-    ) -> torch.Tensor:
-        """(N,) how many footprint points lie on obstacles (the collision check's measure; as ``collides``)."""
-        return self.blocked_points(pose, instance, grids, grid_rows).sum(dim=1)
 
     def clearance(self, pose: torch.Tensor, instance: torch.Tensor) -> torch.Tensor:
         """(N,) distance (m) from the footprint at ``pose`` to the nearest obstacle (0 off the grid)."""
