@@ -38,9 +38,9 @@ SLOW_TURN_RATE = 0.3
 """rad/s of the slow turn-in-place fallbacks (a smaller sweep within the horizon, for tight spots)."""
 FALL_MARGIN = 0.85
 """Share of each fall limit a checked rollout may use: the rest is kept for the gait's tracking
-noise, which the noise-free rollout does not see (without it G1, at 8 % noise, fell on 9 % of
-office trials, each time braking from a speed the rollout put just under the limit). The
-braking fallback uses 0.8 of the braking limit (``LocomotionModel.safe_speed_drop``), so it stays safe."""
+noise, which the noise-free rollout does not see (without it G1's specialist, at 8 % noise,
+fell on 9 % of its office trials behind the check; with it 2 %). The braking fallback uses
+0.8 of the braking limit (``LocomotionModel.safe_speed_drop``), so it stays safe."""
 
 Plan = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """A candidate: (the rows' velocities (K, 3) at a step, the rows (K,)) -> the commands (K, 3) given then."""
