@@ -17,6 +17,7 @@ def _state() -> StepState:
         collision=torch.tensor([False, True, False]),
         fall=torch.tensor([True, False, False]),
         clearance=torch.tensor([1.0, 0.0, PROXIMITY_MARGIN / 2]),
+        replaced=torch.tensor([False, True, True]),
     )
 
 
@@ -29,6 +30,7 @@ def test_each_term_on_a_hand_made_step():
         "collision": [0.0, 1.0, 0.0],
         "fall": [1.0, 0.0, 0.0],
         "proximity": [0.0, 1.0, 0.5],  # 0 beyond the margin, 1 at contact, linear between
+        "check_replaced": [0.0, 1.0, 1.0],
     }
     assert set(expect) == set(REWARD_TERMS)
     for name, values in expect.items():

@@ -87,6 +87,24 @@ def test_the_check_keeps_a_robot_off_a_wall_it_knows_without_a_fall(wall_scene, 
     assert fell == 0 and replaced > 0
 
 
+def test_the_check_replaced_term_charges_each_refused_command(wall_scene):
+    weights = {"progress": 10.0, "check_replaced": -2.0}
+    env = make_env(wall_scene, "h1", collision_check=True, reward_weights=weights)
+    env.place([0], torch.tensor([START]), torch.tensor([GOAL]), instance=0)
+    charged = 0.0
+    for _ in range(30):
+        before = int(env.checks_replaced[0])
+        _, _, term, _, info = env.step(FORWARD)
+        refused = int(env.checks_replaced[0]) - before
+        assert float(info["reward_terms"]["check_replaced"][0]) == -2.0 * refused
+        charged += float(info["reward_terms"]["check_replaced"][0])
+        if term[0]:
+            break
+    assert charged == -2.0 * int(env.checks_replaced[0]) < 0  # the wall made it refuse some
+    with pytest.raises(ValueError, match="check_replaced' needs collision_check"):
+        SimCfg(reward_weights=weights)
+
+
 def test_the_check_reads_only_the_costmap(wall_scene):
     env = make_env(wall_scene, "h1", collision_check=True)
     collided, replaced = _drive(env, 20, clear_costmap=True)  # it believes nothing is there

@@ -373,6 +373,7 @@ class NavVecEnv:
         t0 = time.perf_counter()
         actions = self._validate_actions(actions)
         cfg = self.cfg
+        replaced = None
         if cfg.collision_check:
             t_check = time.perf_counter()
             actions, replaced = self.check_commands(actions)
@@ -414,7 +415,9 @@ class NavVecEnv:
             )
             reached &= err.abs() < cfg.heading_tolerance
         clearance = self.clearance(self.pose, self.instance) if self.pool.sdf is not None else None
-        state = StepState(prev_distance, self.distance, reached, collided, fell & ~collided, clearance)
+        state = StepState(
+            prev_distance, self.distance, reached, collided, fell & ~collided, clearance, replaced
+        )
         rewards = torch.zeros(self.num_envs)
         terms = {}
         for name, weight in cfg.reward_weights.items():

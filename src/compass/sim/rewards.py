@@ -25,6 +25,8 @@ class StepState:
     fall: torch.Tensor
     clearance: torch.Tensor | None = None
     """Metres from the footprint to the nearest obstacle (only when ``proximity`` is weighted)."""
+    replaced: torch.Tensor | None = None
+    """Whether the collision check replaced the step's command (only with ``SimCfg.collision_check``)."""
 
 
 PROXIMITY_MARGIN = 0.3
@@ -61,6 +63,17 @@ def proximity(s: StepState) -> torch.Tensor:
     return (1.0 - s.clearance / PROXIMITY_MARGIN).clamp(0.0, 1.0)
 
 
+def check_replaced(s: StepState) -> torch.Tensor:
+    """1 on a step whose command the collision check replaced (``SimCfg.collision_check``).
+
+    Not one of the paper's terms (off by default): with a negative weight, a policy trained
+    behind the check pays for each command it asks for that the check refuses, so leaning on
+    the check (standing at a wall, asking to go on) costs something before the time-out.
+    """
+    assert s.replaced is not None
+    return s.replaced.float()
+
+
 def distance_to_goal(s: StepState) -> torch.Tensor:
     """Distance to the goal after the step, metres (give it a negative weight: a cost per step).
 
@@ -77,5 +90,6 @@ REWARD_TERMS: dict[str, Callable[[StepState], torch.Tensor]] = {
     "collision": collision,
     "fall": fall,
     "proximity": proximity,
+    "check_replaced": check_replaced,
 }
 """Reward terms by name, weighted by ``SimCfg.reward_weights``."""

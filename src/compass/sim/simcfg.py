@@ -215,3 +215,5 @@ class SimCfg:
         unknown = sorted(set(self.reward_weights) - set(REWARD_TERMS))
         if unknown:
             raise ValueError(f"unknown reward term '{unknown[0]}' (known: {', '.join(REWARD_TERMS)})")
+        if "check_replaced" in self.reward_weights and not self.collision_check:
+            raise ValueError("reward term 'check_replaced' needs collision_check=true")
