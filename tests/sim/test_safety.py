@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 import torch
@@ -103,6 +104,47 @@ def test_the_check_replaced_term_charges_each_refused_command(wall_scene):
     assert charged == -2.0 * int(env.checks_replaced[0]) < 0  # the wall made it refuse some
     with pytest.raises(ValueError, match="check_replaced' needs collision_check"):
         SimCfg(reward_weights=weights)
+
+
+def test_recovery_backs_a_stuck_robot_up_for_its_steps_then_waits_a_fresh_window():
+    rec = safety.Recovery(2, 0.1)
+    forward = torch.tensor([[0.5, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    pose = torch.zeros(2, 3)
+    active = torch.tensor([True, True])
+    backing = []
+    for step in range(2 * rec.window + safety.RECOVERY_BACKUP_STEPS + 1):
+        pose[1, 0] = 0.1 * step  # env 1 keeps moving, env 0 stands still
+        out = rec.commands(forward, pose, torch.tensor([step, step]), active)
+        backing.append(bool(out[0, 0] < 0))
+        assert torch.equal(out[1], forward[1])
+    first = backing.index(True)
+    assert first == rec.window  # stuck once a whole window passed without 0.5 m
+    assert backing[first : first + safety.RECOVERY_BACKUP_STEPS] == [True] * safety.RECOVERY_BACKUP_STEPS
+    assert not any(backing[first + safety.RECOVERY_BACKUP_STEPS : -1]) and backing[-1]  # then a fresh window
+    assert rec.count.tolist() == [2, 0]
+    rec.commands(forward, pose, torch.tensor([0, 0]), active)  # a new episode forgets it
+    assert rec.count.tolist() == [0, 0] and int(rec.left[0]) == 0
+
+
+def test_recovery_backs_a_robot_off_the_wall_it_stands_at(wall_scene):
+    """A policy steering at the goal through the wall stalls there; the recovery backs it off."""
+    env = make_env(wall_scene, "h1", collision_check=True, recovery=True)
+    env.place([0], torch.tensor([START]), torch.tensor([GOAL]), instance=0)
+    xs = []
+    for _ in range(80):
+        x, y, yaw = env.pose[0].tolist()
+        turn = math.atan2(GOAL[1] - y, GOAL[0] - x) - yaw
+        _, _, term, _, info = env.step(
+            torch.tensor([[1.0, 0.0, 2.0 * math.atan2(math.sin(turn), math.cos(turn))]])
+        )
+        assert not info["collision"][0] and not term[0]
+        xs.append(float(env.pose[0, 0]))
+    assert int(env.recovery.count[0]) == 1
+    stalled = max(xs[:50])
+    assert stalled - min(xs[50:70]) > 0.1  # it backed away from where it stalled, then came back
+    assert max(xs[70:]) > stalled - 0.05
+    with pytest.raises(ValueError, match="recovery needs collision_check"):
+        SimCfg(recovery=True)
 
 
 def test_the_check_reads_only_the_costmap(wall_scene):

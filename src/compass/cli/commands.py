@@ -364,6 +364,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         map_mismatch=args.map_mismatch,
         camera=camera,  # the one its models were trained with
         collision_check=args.collision_check == "on",
+        recovery=args.recovery == "on",
     )
     print(format_table(report))
     if kept is not None:

@@ -454,6 +454,13 @@ def build_parser() -> argparse.ArgumentParser:
         "(Nav2's collision detection on what the route is planned on; default: on)",
     )
     ev.add_argument(
+        "--recovery",
+        choices=("on", "off"),
+        default="off",
+        help="behind the check, also Nav2's progress checker and recovery: a robot that has not moved "
+        "0.5 m in 5 s backs up for 1 s (default: off, not the benchmark's task)",
+    )
+    ev.add_argument(
         "--estimator",
         default=None,
         help="a body estimator folder (`compass train estimator`): a physical-e generalist reads its "

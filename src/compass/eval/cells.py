@@ -83,6 +83,7 @@ def evaluate_preset_scene(
         route=route,
         show_progress=show_progress,
         collision_check=cfg.collision_check,
+        recovery=cfg.recovery,
     )
 
 

@@ -35,6 +35,9 @@ class EvalCfg:
     collision_check: bool = False
     """Every row driven behind the simulator's collision check (``SimCfg.collision_check``:
     Nav2's collision detection on what the route is planned on); the presets' default task."""
+    recovery: bool = False
+    """With ``collision_check``: also Nav2's progress checker and backing-up recovery
+    (``SimCfg.recovery``); not the presets' task."""
     straight_trials: int | None = None
     """Trials per cell of each comparison task (``comparison_routes``) on ``scenes``
     (None: ``trials``; 0: skip them)."""

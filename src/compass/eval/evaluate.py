@@ -107,6 +107,8 @@ class SceneResult:
     """Whether the robot was driven behind the simulator's collision check (``SimCfg.collision_check``)."""
     checks_replaced: float | None = None
     """With the collision check: mean commands per trial that it replaced."""
+    recoveries: float | None = None
+    """With ``SimCfg.recovery``: mean backing-up recoveries per trial."""
     replans: float | None = None
     """With the replanned route: mean replans per trial (plans after the first)."""
     route_flips: float | None = None
@@ -143,6 +145,7 @@ def evaluate_scene(
     map_mismatch: float | None = None,
     goal_distance: tuple[float, float] | None = None,
     collision_check: bool = False,
+    recovery: bool = False,
 ) -> tuple[SceneResult, list[dict[str, Any]]]:
     """Run ``trials`` episodes on a batch of ``num_envs`` envs.
 
@@ -160,7 +163,8 @@ def evaluate_scene(
     misses (None: the family's default). ``goal_distance`` overrides the simulator's range of
     start-goal distances, m (a small scene whose every task must take one turn).
     ``collision_check``: the robot is driven behind the simulator's collision check
-    (``SimCfg.collision_check``).
+    (``SimCfg.collision_check``); ``recovery``: with Nav2's progress checker and backing-up
+    recovery too (``SimCfg.recovery``).
     """
     n = min(num_envs, trials)
     cfg = SimCfg(
@@ -174,6 +178,7 @@ def evaluate_scene(
         route=route,  # type: ignore[arg-type]
         map_mismatch=map_mismatch,
         collision_check=collision_check,
+        recovery=recovery,
     )
     if episode_length is not None:
         cfg = replace(cfg, episode_length=episode_length)
@@ -228,6 +233,7 @@ def evaluate_scene(
                         "replans": int(ep["replans"][j]) if "replans" in ep else None,
                         "route_flips": int(ep["route_flips"][j]) if "route_flips" in ep else None,
                         "checks_replaced": int(ep["checks_replaced"][j]) if "checks_replaced" in ep else None,
+                        **({"recoveries": int(ep["recoveries"][j])} if "recoveries" in ep else {}),
                         **probe.cause(i, info, j),
                     }
                 )
@@ -260,6 +266,7 @@ def evaluate_scene(
         route=route,
         collision_check=collision_check,
         checks_replaced=_mean([r["checks_replaced"] for r in records]) if collision_check else None,
+        recoveries=_mean([r["recoveries"] for r in records]) if recovery else None,
         replans=_mean([r["replans"] for r in records]),
         route_flips=_mean([r["route_flips"] for r in records]),
         causes=cause_shares(records),

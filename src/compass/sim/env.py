@@ -55,7 +55,7 @@ from compass.sim.raycast import RayEngine, World, make_ray_engine
 from compass.sim.replanner import ReplanCfg, ReplanningPlanner, Sensing
 from compass.sim.rewards import REWARD_TERMS, StepState
 from compass.sim.route import passed_end, straight_route
-from compass.sim.safety import check_commands
+from compass.sim.safety import Recovery, check_commands
 from compass.sim.simcfg import MAP_ROUTES, SimCfg
 from compass.sim.tasks import draw_task
 
@@ -99,6 +99,8 @@ class NavVecEnv:
         self.episode_return = torch.zeros(n)
         self.checks_replaced = torch.zeros(n, dtype=torch.long)
         """With ``SimCfg.collision_check``: steps of each episode whose command the check replaced."""
+        self.recovery = Recovery(n, cfg.dt) if cfg.recovery else None
+        """With ``SimCfg.recovery``: the progress checker and its backing up."""
         self.term_sums = {k: torch.zeros(n) for k in cfg.reward_weights}
         self.parked = torch.zeros(n, dtype=torch.bool)
         """Frozen envs (see ``park``); ``reset`` releases them."""
@@ -374,6 +376,8 @@ class NavVecEnv:
         actions = self._validate_actions(actions)
         cfg = self.cfg
         replaced = None
+        if self.recovery is not None:
+            actions = self.recovery.commands(actions, self.pose, self.step_count, ~self.parked)
         if cfg.collision_check:
             t_check = time.perf_counter()
             actions, replaced = self.check_commands(actions)
@@ -449,6 +453,8 @@ class NavVecEnv:
             }
             if cfg.collision_check:
                 infos["episode"]["checks_replaced"] = self.checks_replaced[done_ids].clone()
+            if self.recovery is not None:
+                infos["episode"]["recoveries"] = self.recovery.count[done_ids].clone()
             if isinstance(self.planner, ReplanningPlanner):
                 ids_np = done_ids.numpy()
                 infos["episode"]["replans"] = torch.from_numpy(self.planner.replans[ids_np].copy())

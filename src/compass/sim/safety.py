@@ -171,6 +171,63 @@ def _rollout_hits(
     return hit, first
 
 
+PROGRESS_RADIUS_M = 0.5
+"""``Recovery``: how far a robot must move (Nav2's progress checker, ``required_movement_radius``)..."""
+PROGRESS_WINDOW_S = 5.0
+"""... within this long, or it backs up. Nav2's ``movement_time_allowance`` is 10 s; the benchmark's
+episodes last 25.6 s, and its failure probe calls a robot that moved under 0.5 m in its last 5 s
+stalled (``compass.eval.failures``)."""
+RECOVERY_BACKUP_STEPS = 10
+"""Control steps of the backing-up recovery, at ``BACKUP_SPEED`` (1 s: 0.2 m), behind the check."""
+
+
+class Recovery:
+    """Nav2's progress checker and BackUp recovery behaviour, per env (``SimCfg.recovery``).
+
+    A robot that has not moved ``PROGRESS_RADIUS_M`` from where it was within
+    ``PROGRESS_WINDOW_S`` is stuck (a policy asking for what the collision check refuses, at
+    a wall or a door's edge): for ``RECOVERY_BACKUP_STEPS`` its command is to back up slowly,
+    then the policy drives again and a fresh window starts. The commands still pass the
+    collision check, so backing up into something is refused as any command is.
+    """
+
+    def __init__(self, num_envs: int, dt: float):
+        self.window = max(1, int(round(PROGRESS_WINDOW_S / dt)))
+        self.anchor = torch.zeros(num_envs, 2)
+        """Where each robot was when its window started."""
+        self.since = torch.zeros(num_envs, dtype=torch.long)
+        """The episode step its window started at."""
+        self.left = torch.zeros(num_envs, dtype=torch.long)
+        """Control steps of backing up still to come."""
+        self.count = torch.zeros(num_envs, dtype=torch.long)
+        """Recoveries in each env's episode so far."""
+        self.backup = torch.tensor([-BACKUP_SPEED, 0.0, 0.0])
+
+    def commands(
+        self, command: torch.Tensor, pose: torch.Tensor, step: torch.Tensor, active: torch.Tensor
+    ) -> torch.Tensor:
+        """The commands (N, 3) to give: ``command``, or backing up for a robot that is stuck.
+
+        ``pose`` (N, 3) and ``step`` (N,) (steps of its episode so far: 0 starts one) before
+        this control step; ``active`` (N,) bool: the envs that move (not parked).
+        """
+        fresh = step == 0
+        self.left[fresh] = 0
+        self.count[fresh] = 0
+        moved = fresh | (torch.linalg.norm(pose[:, :2] - self.anchor, dim=1) >= PROGRESS_RADIUS_M)
+        stuck = active & ~moved & (self.left == 0) & (step - self.since >= self.window)
+        self.left[stuck] = RECOVERY_BACKUP_STEPS
+        self.count[stuck] += 1
+        again = moved | stuck  # a fresh window: from here, or once the backing up is over
+        self.anchor[again] = pose[again, :2]
+        self.since[again] = step[again] + torch.where(stuck[again], RECOVERY_BACKUP_STEPS, 0)
+        backing = active & (self.left > 0)
+        out = command.clone()
+        out[backing] = self.backup
+        self.left[backing] -= 1
+        return out
+
+
 def check_commands(
     loco: LocomotionModel,
     pose: torch.Tensor,

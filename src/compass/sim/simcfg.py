@@ -154,6 +154,10 @@ class SimCfg:
     building's map for ``planned`` and ``straight``."""
     check_horizon: int = 10
     """With ``collision_check``: control steps the check rolls a command ahead (10: 1 s)."""
+    recovery: bool = False
+    """With ``collision_check``: Nav2's progress checker and BackUp recovery
+    (``compass.sim.safety.Recovery``): a robot that has not moved 0.5 m in 5 s backs up for
+    1 s, behind the check, then the policy drives again. Off by default (not the benchmark's task)."""
     map_mismatch: float | None = None
     """Share of movable objects the building's map misses or misplaces, in [0, 1]; 0 = the
     true map, None = the family's default (``compass.sim.mapping.MAP_MISMATCH``)."""
@@ -215,5 +219,7 @@ class SimCfg:
         unknown = sorted(set(self.reward_weights) - set(REWARD_TERMS))
         if unknown:
             raise ValueError(f"unknown reward term '{unknown[0]}' (known: {', '.join(REWARD_TERMS)})")
+        if self.recovery and not self.collision_check:
+            raise ValueError("recovery needs collision_check=true (its backing up is checked)")
         if "check_replaced" in self.reward_weights and not self.collision_check:
             raise ValueError("reward term 'check_replaced' needs collision_check=true")
