@@ -30,6 +30,7 @@ import torch
 
 from compass.sim.env import NavVecEnv
 from compass.sim.locomotion import integrate_pose
+from compass.sim.safety import PROGRESS_RADIUS_M, PROGRESS_WINDOW_S
 from compass.sim.semantics import SemanticClass
 
 COLLISIONS = ("collision_mapped", "collision_unmapped", "collision_displaced")
@@ -37,8 +38,9 @@ TIMEOUTS = ("stalled", "oscillating", "lost_route", "too_slow")
 CAUSES = (*COLLISIONS, "fall", *TIMEOUTS)
 """Every cause a failed trial can get (``unknown``: a trial recorded before causes)."""
 VIEWS = ("in_view", "below_view", "beside", "behind")
-WINDOW_S = 5.0
-STALL_M = 0.5
+WINDOW_S = PROGRESS_WINDOW_S
+STALL_M = PROGRESS_RADIUS_M
+"""A stall is what the progress checker of ``SimCfg.recovery`` would back up from: under 0.5 m in 5 s."""
 
 
 class FailureProbe:

@@ -175,8 +175,8 @@ PROGRESS_RADIUS_M = 0.5
 """``Recovery``: how far a robot must move (Nav2's progress checker, ``required_movement_radius``)..."""
 PROGRESS_WINDOW_S = 5.0
 """... within this long, or it backs up. Nav2's ``movement_time_allowance`` is 10 s; the benchmark's
-episodes last 25.6 s, and its failure probe calls a robot that moved under 0.5 m in its last 5 s
-stalled (``compass.eval.failures``)."""
+episodes last 25.6 s. The failure probe's ``stalled`` uses the same two numbers
+(``compass.eval.failures``)."""
 RECOVERY_BACKUP_STEPS = 10
 """Control steps of the backing-up recovery, at ``BACKUP_SPEED`` (1 s: 0.2 m), behind the check."""
 
