@@ -21,7 +21,7 @@ import time
 
 from compass import threads
 from compass.eval.cells import evaluate_preset_scene
-from compass.policies.closed_loop import policy_factory
+from compass.policies.closed_loop import policy_setup
 from compass.presets import DEFAULT_PRESET, PRESETS, get_preset
 
 
@@ -49,7 +49,8 @@ def main() -> None:
         e = dataclasses.replace(e, collision_check=args.collision_check == "on")
     num_envs = args.num_envs or e.num_envs
     scenes = args.scenes.split(",") if args.scenes else [*e.scenes, *e.held_out_scenes]
-    name, factory = policy_factory(args.policy)
+    name, factory, _, trained_route = policy_setup(args.policy)
+    route = e.route or trained_route  # as the pipeline: each model on the route it was trained on
     camera = cfg.camera
     total, trials_total = 0.0, 0
     for embodiment in args.embodiments.split(","):
@@ -57,9 +58,8 @@ def main() -> None:
             trials = e.trials_for(scene)
             t0 = time.perf_counter()
             res, records = evaluate_preset_scene(
-                factory, e, camera, embodiment, scene, trials, e.route or "replanned", num_envs=num_envs,
-                show_progress=False,
-            )  # fmt: skip
+                factory, e, camera, embodiment, scene, trials, route, num_envs=num_envs, show_progress=False
+            )
             wall = time.perf_counter() - t0
             total += wall
             trials_total += res.trials

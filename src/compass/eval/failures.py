@@ -11,8 +11,9 @@ fails, names its cause:
   class of the object, the robot's speed and turn rate at impact and the footprint's part
   that touched (``front``, ``side``, ``rear``);
 - ``fall``;
-- a time-out over its last ``WINDOW_S`` seconds: ``stalled`` (it moved under
-  ``STALL_M``), ``oscillating`` (it moved, but ended within ``STALL_M`` of where it was),
+- a time-out over its last ``PROGRESS_WINDOW_S`` seconds: ``stalled`` (it moved under
+  ``PROGRESS_RADIUS_M``: what the progress checker of ``SimCfg.recovery`` would back up
+  from), ``oscillating`` (it moved, but ended within that of where it was),
   ``lost_route`` (it ended further from the goal than it was) or ``too_slow`` (it was still
   closing in).
 
@@ -38,9 +39,6 @@ TIMEOUTS = ("stalled", "oscillating", "lost_route", "too_slow")
 CAUSES = (*COLLISIONS, "fall", *TIMEOUTS)
 """Every cause a failed trial can get (``unknown``: a trial recorded before causes)."""
 VIEWS = ("in_view", "below_view", "beside", "behind")
-WINDOW_S = PROGRESS_WINDOW_S
-STALL_M = PROGRESS_RADIUS_M
-"""A stall is what the progress checker of ``SimCfg.recovery`` would back up from: under 0.5 m in 5 s."""
 
 
 class FailureProbe:
@@ -48,7 +46,7 @@ class FailureProbe:
 
     def __init__(self, env: NavVecEnv):
         self.env = env
-        self.window = max(2, int(round(WINDOW_S / env.cfg.dt)))
+        self.window = max(2, int(round(PROGRESS_WINDOW_S / env.cfg.dt)))
         self.poses = np.zeros((env.num_envs, self.window, 3))
         self.filled = np.zeros(env.num_envs, dtype=np.int64)
         self.goal_distance = np.zeros((env.num_envs, self.window))
@@ -93,7 +91,7 @@ class FailureProbe:
         return out
 
     def _timeout(self, i: int, end_distance: float) -> str:
-        """Stalled, oscillating, lost the route or too slow, from the last ``WINDOW_S`` seconds."""
+        """Stalled, oscillating, lost the route or too slow, from the last ``PROGRESS_WINDOW_S`` seconds."""
         n = int(min(self.filled[i], self.window))
         if n < 2:
             return "stalled"
@@ -101,9 +99,9 @@ class FailureProbe:
         poses = self.poses[i, order, :2]
         travelled = float(np.linalg.norm(np.diff(poses, axis=0), axis=1).sum())
         net = float(np.linalg.norm(poses[-1] - poses[0]))
-        if travelled < STALL_M:
+        if travelled < PROGRESS_RADIUS_M:
             return "stalled"
-        if net < STALL_M:
+        if net < PROGRESS_RADIUS_M:
             return "oscillating"
         return "lost_route" if end_distance > float(self.goal_distance[i, order[0]]) else "too_slow"
 
